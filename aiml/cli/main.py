@@ -1,0 +1,333 @@
+"""The ``aiml`` command line (Typer).
+
+Every command imports its heavy machinery (torch, scipy, plugins) lazily, so ``aiml
+--help`` and ``aiml plugins list`` stay fast. Errors the user can fix (:class:`AimlError`)
+print one red line on stderr and exit with their code (2 for bad input); ``--debug`` or
+``AIML_DEBUG=1`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from aiml.errors import AimlError, UsageError
+
+app = typer.Typer(
+    name="aiml",
+    help="Active inverse model learning: learn to control redundant (musculoskeletal) systems.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+plugins_app = typer.Typer(help="List and inspect installed plugins.", no_args_is_help=True)
+config_app = typer.Typer(help="Validate run configs and show their schema.", no_args_is_help=True)
+app.add_typer(plugins_app, name="plugins")
+app.add_typer(config_app, name="config")
+
+STATE = {"debug": False}
+
+
+def _stderr_console():  # noqa: ANN202 - rich imported lazily
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _print_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+@app.callback()
+def _main(debug: Annotated[bool, typer.Option("--debug", help="show tracebacks of errors")] = False) -> None:
+    STATE["debug"] = debug or os.environ.get("AIML_DEBUG") == "1"
+
+
+# ---------------------------------------------------------------------- explore / resume
+def _raw_config(config: Path | None, sets: list[str] | None, cli: dict[str, Any]) -> dict[str, Any]:
+    from aiml.config import load_toml, parse_assignment, set_path
+
+    raw: dict[str, Any] = load_toml(config) if config is not None else {}
+    for text in sets or []:
+        path, value = parse_assignment(text)
+        set_path(raw, path, value)
+    for dotted, value in cli.items():
+        if value is not None:
+            set_path(raw, dotted.split("."), value)
+    return raw
+
+
+def _loop_with_progress(session: Any, quiet: bool) -> Any:
+    import signal
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from aiml.callbacks import RichProgress
+    from aiml.loop import StopFlag
+    from aiml.session import explore
+
+    stop = StopFlag()
+    console = _stderr_console()
+
+    def on_sigint(signum: int, frame: Any) -> None:
+        if stop.requested:
+            raise KeyboardInterrupt
+        stop.requested = True
+        console.print("[yellow]Ctrl-C: finishing the current point and saving (press again to abort)[/]")
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        with Progress(
+            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TextColumn("{task.speed:.2f} it/s" if False else "{task.fields[status]}"),
+            console=console, disable=quiet, transient=False,
+        ) as progress:
+            budget = session.resolved.config.run.budget
+            callback = RichProgress(progress, budget, session.learner.n_rows, session.plugins.problem.x_units)
+            result = explore(session, [callback], stop)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    for warning in result.warnings:
+        console.print(f"[yellow]warning: {warning}[/]")
+    return result
+
+
+@app.command()
+def explore(
+    plant: Annotated[str | None, typer.Option(help="plant plugin (plant.name), e.g. planar-arm, sim-arm")] = None,
+    forward: Annotated[str | None, typer.Option(help="forward-model plugin (forward.name)")] = None,
+    inverse: Annotated[str | None, typer.Option(help="inverse-model plugin (inverse.name)")] = None,
+    explorer: Annotated[str | None, typer.Option(help="explorer plugin (explorer.name)")] = None,
+    budget: Annotated[int | None, typer.Option(help="number of data points to collect (run.budget)")] = None,
+    seed: Annotated[int | None, typer.Option(help="random seed (run.seed)")] = None,
+    device: Annotated[str | None, typer.Option(help="torch device: cpu, cuda, cuda:N (run.device)")] = None,
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="TOML config file")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a field: section.key=value")] = None,
+    out: Annotated[Path | None, typer.Option(help="run file to write (run.out); default runs/<plant>-<time>.h5")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+) -> None:
+    """Learn an inverse model of a plant by active exploration (thesis 5.5)."""
+    from aiml.assemble import resolve
+    from aiml.session import create, default_run_path
+
+    raw = _raw_config(config, set_, {
+        "plant.name": plant, "forward.name": forward, "inverse.name": inverse, "explorer.name": explorer,
+        "run.budget": budget, "run.seed": seed, "run.device": device, "run.out": str(out) if out else None,
+    })
+    resolved = resolve(raw)
+    cfg = resolved.config
+    path = Path(cfg.run.out) if cfg.run.out else default_run_path(cfg.plugin_name("plant"))
+    if path.exists():
+        raise UsageError(f"run.out: {str(path)!r} already exists; choose another --out or `aiml resume` it")
+    session = create(resolved, path)
+    try:
+        result = _loop_with_progress(session, quiet)
+    finally:
+        session.close()
+    state = "stopped early (resume with `aiml resume`)" if result.stopped_early else "finished"
+    _stderr_console().print(f"{state}: {result.n_rows} points")
+    print(path)
+
+
+@app.command()
+def resume(
+    run_file: Annotated[Path, typer.Argument(help="run file to continue")],
+    budget: Annotated[int | None, typer.Option(help="new total number of points (default: the run's)")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+) -> None:
+    """Continue a run from its last checkpoint (replaying rows committed after it)."""
+    from aiml.session import reopen
+
+    session = reopen(run_file, writable=True, budget=budget)
+    try:
+        result = _loop_with_progress(session, quiet)
+    finally:
+        session.close()
+    _stderr_console().print(f"{'stopped early' if result.stopped_early else 'finished'}: {result.n_rows} points")
+    print(run_file)
+
+
+# ---------------------------------------------------------------------- evaluate
+@app.command()
+def evaluate(
+    run_file: Annotated[Path | None, typer.Argument(help="run file (default: the newest under runs/)")] = None,
+    targets: Annotated[str, typer.Option(help="target set of the plant (e.g. grid137) or a (K, d) .npy/.csv file")] = "grid137",
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object on stdout")] = False,
+) -> None:
+    """Reach targets with the learned inverse on the real plant; store and print the errors."""
+    import time
+
+    from aiml.evaluate import load_targets, reach, summarise
+    from aiml.session import latest_run, reopen
+
+    path = run_file if run_file is not None else latest_run()
+    session = reopen(path, writable=True)
+    try:
+        learner = session.learner
+        if learner.n_rows == 0:
+            raise UsageError(f"{str(path)!r} has no checkpoint yet: nothing learned to evaluate")
+        name, target_array = load_targets(targets, session.plugins.plant, session.plugins.problem.d)
+        result = reach(session.plugins.plant, session.plugins.inverse, session.plugins.forward, target_array,
+                       learner.beta, session.resolved.config.run.device)
+        summary = summarise(result)
+        summary.update({"targets": name, "n_points": learner.n_rows, "run_file": str(path),
+                        "units": session.plugins.problem.x_units})
+        session.store.write_evaluation(f"{name}@{learner.n_rows}", result,
+                                       {"summary": summary, "time": time.strftime("%Y-%m-%dT%H:%M:%S")})
+    finally:
+        session.close()
+    if as_json:
+        _print_json(summary)
+        return
+    scale, unit = (1000.0, "mm") if summary["units"] == "m" else (1.0, summary["units"])
+    from rich.table import Table
+
+    table = Table(title=f"{name}: {summary['n_targets']} targets after {summary['n_points']} points ({path})")
+    table.add_column("statistic")
+    table.add_column(f"value ({unit})", justify="right")
+    for key in ("mean_error", "std_error", "median_error", "max_error", "mean_estimate"):
+        table.add_row(key.replace("_", " "), f"{summary[key] * scale:.3f}")
+    table.add_row("bound holds", f"{100 * summary['bound_holds_fraction']:.1f} %")
+    table.add_row("settled", f"{100 * summary['settled_fraction']:.1f} %")
+    from rich.console import Console
+
+    Console().print(table)
+
+
+# ---------------------------------------------------------------------- plugins
+@plugins_app.command("list")
+def plugins_list(as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False) -> None:
+    """List installed plugins by role (reads metadata only; imports no plugin)."""
+    from aiml.registry import GROUPS, discover
+
+    listing = {role: [dict(name=i.name, target=i.target, distribution=i.distribution, version=i.version,
+                           conflict=len(infos) > 1) for infos in discover(role).values() for i in infos]
+               for role in GROUPS}
+    if as_json:
+        _print_json(listing)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="aiml plugins")
+    for col in ("role", "name", "target", "distribution"):
+        table.add_column(col)
+    for role, items in listing.items():
+        for item in items:
+            flag = " [red](conflict)[/]" if item["conflict"] else ""
+            table.add_row(role, item["name"] + flag, item["target"], f"{item['distribution']} {item['version']}")
+    Console().print(table)
+
+
+@plugins_app.command("show")
+def plugins_show(
+    name: Annotated[str, typer.Argument(help="plugin name or module:Class")],
+    role: Annotated[str | None, typer.Option(help="plant, forward, inverse or explorer (if the name is ambiguous)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Show a plugin's description and its config fields (imports the plugin)."""
+    from aiml.registry import GROUPS, discover, load, resolve
+
+    roles = [role] if role else [r for r in GROUPS if name in discover(r) or ":" in name]
+    if not roles:
+        raise UsageError(f"no plugin named {name!r}; see `aiml plugins list`")
+    if len(roles) > 1 and ":" not in name:
+        raise UsageError(f"{name!r} names plugins of several roles ({', '.join(roles)}); pass --role")
+    chosen = roles[0]
+    info, cls = resolve(chosen, name), load(chosen, name)
+    schema = cls.Config.model_json_schema()
+    doc = (cls.__doc__ or "").strip()
+    data = {"role": chosen, "name": name, "target": info.target, "distribution": info.distribution,
+            "version": info.version, "description": doc, "config": schema.get("properties", {})}
+    if as_json:
+        _print_json(data)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    console.print(f"[bold]{name}[/] ({chosen}) — {info.target} from {info.distribution} {info.version}")
+    if doc:
+        console.print(doc)
+    table = Table(title="options")
+    for col in ("field", "default", "description"):
+        table.add_column(col)
+    for field, spec in data["config"].items():
+        table.add_row(field, json.dumps(spec.get("default")), spec.get("description", ""))
+    console.print(table)
+
+
+# ---------------------------------------------------------------------- config
+@config_app.command("validate")
+def config_validate(
+    file: Annotated[Path, typer.Argument(help="TOML config file")],
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a field: section.key=value")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the resolved config as JSON")] = False,
+) -> None:
+    """Check a config file and print the fully resolved config (plant defaults included)."""
+    from aiml.assemble import resolve
+
+    resolved = resolve(_raw_config(file, set_, {}))
+    if as_json:
+        _print_json(resolved.as_dict())
+    else:
+        _stderr_console().print(f"[green]{file} is valid[/]; resolved config:")
+        _print_json(resolved.as_dict())
+
+
+@config_app.command("schema")
+def config_schema() -> None:
+    """Print the JSON schema of the core sections (run, method)."""
+    from aiml.config import MethodConfig, RunSection
+
+    _print_json({"run": RunSection.model_json_schema(), "method": MethodConfig.model_json_schema()})
+
+
+@app.command()
+def version() -> None:
+    """Print the versions of aiml and its installed plugins' distributions."""
+    from aiml import __version__
+    from aiml.registry import GROUPS, list_plugins
+
+    dists = sorted({f"{i.distribution} {i.version}" for role in GROUPS for i in list_plugins(role)})
+    print(f"aiml {__version__}")
+    for dist in dists:
+        print(f"  {dist}")
+
+
+def run() -> None:
+    """Console-script entry point: the error funnel around the Typer app."""
+    try:
+        app(standalone_mode=False)
+    except AimlError as exc:
+        if STATE["debug"]:
+            raise
+        _stderr_console().print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        sys.exit(exc.exit_code)
+    except (typer.Exit, SystemExit) as exc:
+        code = getattr(exc, "exit_code", getattr(exc, "code", 0))
+        sys.exit(code)
+    except KeyboardInterrupt:
+        _stderr_console().print("[red]aborted[/]")
+        sys.exit(130)
+    except Exception as exc:  # click usage errors and the unexpected
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        if isinstance(exc, click.exceptions.Abort):
+            sys.exit(130)
+        if STATE["debug"]:
+            raise
+        _stderr_console().print(f"[red]internal error:[/] {type(exc).__name__}: {exc} (rerun with --debug)")
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,296 @@
+"""The active learning loop (thesis 5.5) as ask/tell, and the run loop that sequences it.
+
+:class:`ActiveLearner` holds the four collaborators and the data; ``propose()`` asks the
+explorer for the next target and the inverse for its command, ``tell()`` adds the outcome,
+re-estimates the reachable set on the integral grid and retrains the inverse (5.81). It
+never touches the plant or the file: :func:`run_loop` applies commands, commits rows and
+checkpoints, and reports to callbacks (progress, evaluation) — sequencing only, as in
+Emukit. A hardware user can drive ``propose``/``tell`` by hand.
+
+Bootstrap (thesis 6.1): the first command is the plant's ``u0``; the next
+``n_noisy - 1`` are ``pi(x*)`` plus antagonistic noise (one part common to both inputs
+of a pair, one part opposite), then exploration proper begins.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from aiml.assemble import Plugins
+from aiml.config import MethodConfig
+from aiml.estimate import ExplorationContext, as_tensor, beta_vector, error_estimate, residual
+from aiml.objective import InverseObjective, training_points
+from aiml.types import Outcome
+
+PHASE_U0, PHASE_BOOTSTRAP, PHASE_EXPLORE = 0, 1, 2
+
+
+def antagonistic_noise(
+    rng: np.random.Generator, m: int, pairs: Sequence[tuple[int, int]], sigma_common: float, sigma_opposite: float
+) -> np.ndarray:
+    """Start noise ``(m,)``: per antagonistic pair ``(i, j)``, ``n_i = a + b``, ``n_j = a - b``
+    with ``a ~ N(0, sigma_common^2)`` shared and ``b ~ N(0, sigma_opposite^2)`` opposed;
+    inputs in no pair get ``N(0, sigma_common^2)`` (thesis 6.1, after its ref. [13])."""
+    noise = rng.normal(0.0, sigma_common, m) if sigma_common > 0 else np.zeros(m)
+    if pairs:
+        idx = np.asarray(pairs, dtype=int)
+        common = rng.normal(0.0, sigma_common, len(idx))
+        opposite = rng.normal(0.0, sigma_opposite, len(idx))
+        noise[idx[:, 0]] = common + opposite
+        noise[idx[:, 1]] = common - opposite
+    return noise
+
+
+@dataclass
+class Proposal:
+    """The next experiment: command ``u`` ``(m,)`` for target ``x*`` ``(d,)`` (NaN for ``u0``)."""
+
+    u: np.ndarray
+    target: np.ndarray
+    phase: int
+    target_estimate: float
+    seconds: float
+
+
+@dataclass
+class Update:
+    """What one ``tell`` did (one metrics row)."""
+
+    n: int
+    n_xc: int
+    train_loss: float
+    seconds: float
+
+
+class ActiveLearner:
+    """Active inverse model learning (5.5) over one set of plugins."""
+
+    def __init__(self, plugins: Plugins, method: MethodConfig, device: str = "cpu") -> None:
+        self.plugins = plugins
+        self.method = method
+        self.device = device
+        problem = plugins.problem
+        self.d, self.m = problem.d, problem.m
+        self.beta = beta_vector(method.beta, self.d)
+        self.beta_explore = beta_vector(method.beta_explore if method.beta_explore is not None else method.beta, self.d)
+        self.integral_grid = problem.bounding_box.grid(method.integral_grid)
+        self.explore_grid = problem.bounding_box.grid(method.explore_grid)
+        self.explorer_rng = plugins.streams["explorer"][0]
+        self.noise_rng = plugins.streams["noise"][0]
+        self.data_u: list[np.ndarray] = []
+        self.data_x: list[np.ndarray] = []
+        self.targets: list[np.ndarray] = []
+        self.n_rows = 0  # rows told so far (including unsettled ones kept out of the data)
+        self.last_reachable = np.zeros(len(self.integral_grid), dtype=bool)
+
+    # ------------------------------------------------------------------ ask
+    def exploration_context(self) -> ExplorationContext:
+        return ExplorationContext(
+            grid=self.explore_grid,
+            data_x=np.asarray(self.data_x).reshape(-1, self.d),
+            past_targets=np.asarray(self.targets).reshape(-1, self.d),
+            inverse=self.plugins.inverse,
+            forward=self.plugins.forward,
+            beta=self.beta_explore,
+            c=self.method.c,
+            trust_radius=self.method.trust_radius,
+            target_separation=self.method.target_separation,
+            target_memory=self.method.target_memory,
+            rng=self.explorer_rng,
+            bounding_box=self.plugins.problem.bounding_box,
+            plant=self.plugins.plant,
+            device=self.device,
+        )
+
+    def propose(self) -> Proposal:
+        """The next command: ``u0`` first, then ``pi(x*)`` (+ noise during the bootstrap)."""
+        start = time.perf_counter()
+        plant = self.plugins.plant
+        if self.n_rows == 0:
+            u = np.asarray(plant.u0, dtype=np.float64).copy()
+            return Proposal(u, np.full(self.d, np.nan), PHASE_U0, float("nan"), time.perf_counter() - start)
+        target = np.asarray(self.plugins.explorer.propose(self.exploration_context()), dtype=np.float64).reshape(self.d)
+        est = error_estimate(target[None], self.plugins.inverse, self.plugins.forward, self.beta, self.device)
+        u = est.u[0]
+        phase = PHASE_EXPLORE
+        if self.n_rows < self.method.n_noisy:
+            noise = antagonistic_noise(
+                self.noise_rng, self.m, getattr(plant, "antagonistic_pairs", ()),
+                self.method.noise_common, self.method.noise_opposite,
+            )
+            limits = self.plugins.problem.limits
+            u = np.clip(u + noise, limits.low_array, limits.high_array)
+            phase = PHASE_BOOTSTRAP
+        return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start)
+
+    # ------------------------------------------------------------------ tell
+    def tell(self, u: np.ndarray, target: np.ndarray, outcome: Outcome) -> Update:
+        """Add one outcome, refit, re-estimate ``X~_c`` and retrain ``pi`` (one iteration of 5.5)."""
+        start = time.perf_counter()
+        self.n_rows += 1
+        if not np.any(np.isnan(target)):
+            self.targets.append(np.asarray(target, dtype=np.float64))
+        keep = bool(outcome.settled) or not self.method.skip_unsettled
+        if keep:
+            x = np.asarray(outcome.x, dtype=np.float64).reshape(self.d)
+            self.plugins.forward.add(np.asarray(u, dtype=np.float64), x)
+            self.data_u.append(np.asarray(u, dtype=np.float64))
+            self.data_x.append(x)
+        loss = float("nan")
+        if self.data_x:
+            reachable = self.estimate_reachable(self.integral_grid)
+            self.last_reachable = reachable
+            points = training_points(self.integral_grid, reachable, np.asarray(self.data_x), self.method.use_integral)
+            objective = InverseObjective(
+                self.plugins.forward, self.beta, self.method.eta, self.d, self.method.use_bound, self.device
+            )
+            loss = self.plugins.inverse.train(objective, as_tensor(points, self.device), self.method.epochs)
+        return Update(len(self.data_x), int(self.last_reachable.sum()), loss, time.perf_counter() - start)
+
+    def estimate_reachable(self, grid: np.ndarray) -> np.ndarray:
+        """``X~_c`` mask on ``grid`` (5.80); the bound term only where the residual is below c."""
+        res = residual(grid, self.plugins.inverse, self.plugins.forward, self.device)
+        mask = res < self.method.c
+        idx = np.flatnonzero(mask)
+        if len(idx):
+            mask[idx] = error_estimate(grid[idx], self.plugins.inverse, self.plugins.forward, self.beta,
+                                       self.device).eps < self.method.c
+        return mask
+
+    # ------------------------------------------------------------------ state
+    def state(self) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, Any]]:
+        states = {
+            "forward": self.plugins.forward.state_dict(),
+            "inverse": self.plugins.inverse.state_dict(),
+            "explorer": self.plugins.explorer.state_dict(),
+        }
+        extra = {
+            "n_rows": self.n_rows,
+            "rng_explorer": self.explorer_rng.bit_generator.state,
+            "rng_noise": self.noise_rng.bit_generator.state,
+            "last_reachable": np.flatnonzero(self.last_reachable).tolist(),
+        }
+        return states, extra
+
+    def restore(self, states: dict[str, dict[str, np.ndarray]], extra: dict[str, Any], rows: dict[str, np.ndarray]) -> None:
+        """Return to the state after ``extra['n_rows']`` rows of ``rows`` (a checkpoint)."""
+        n = int(extra["n_rows"])
+        self.plugins.forward.load_state_dict(states.get("forward", {}))
+        self.plugins.inverse.load_state_dict(states.get("inverse", {}))
+        self.plugins.explorer.load_state_dict(states.get("explorer", {}))
+        self.explorer_rng.bit_generator.state = extra["rng_explorer"]
+        self.noise_rng.bit_generator.state = extra["rng_noise"]
+        in_data = rows["in_data"][:n]
+        self.data_u = list(rows["u"][:n][in_data])
+        self.data_x = list(rows["x"][:n][in_data])
+        targets = rows["target"][:n]
+        self.targets = [t for t in targets if not np.any(np.isnan(t))]
+        self.n_rows = n
+        self.last_reachable = np.zeros(len(self.integral_grid), dtype=bool)
+        self.last_reachable[np.asarray(extra.get("last_reachable", []), dtype=int)] = True
+
+
+# ---------------------------------------------------------------------- the run loop
+@dataclass
+class PointReport:
+    """Everything callbacks learn about one finished point."""
+
+    n_rows: int
+    budget: int
+    proposal: Proposal
+    outcome: Outcome
+    update: Update
+    replayed: bool
+
+
+class Callback(Protocol):
+    def on_point(self, report: PointReport) -> None: ...
+
+
+@dataclass
+class StopFlag:
+    """Set (e.g. by a SIGINT handler) to finish the current point, save and stop."""
+
+    requested: bool = False
+
+
+@dataclass
+class LoopResult:
+    n_rows: int
+    stopped_early: bool
+    mismatches: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+
+def run_loop(
+    learner: ActiveLearner,
+    apply: Callable[[np.ndarray], Outcome],
+    store: Any,
+    budget: int,
+    snapshot_every: int,
+    callbacks: Sequence[Callback] = (),
+    stop: StopFlag | None = None,
+    replay: dict[str, np.ndarray] | None = None,
+) -> LoopResult:
+    """Collect points until ``budget`` rows; commit each row, then its metrics and a checkpoint.
+
+    ``replay`` holds rows already in the file beyond the learner's checkpoint: they are
+    told again from the file instead of re-applied to the plant (a resumed run loses at
+    most the point in flight). The proposal is recomputed so that generators advance
+    exactly as in an uninterrupted run; a differing command is reported, and the stored
+    row wins.
+    """
+    stop = stop or StopFlag()
+    result = LoopResult(learner.n_rows, stopped_early=False)
+    replay_count = 0 if replay is None else len(replay["u"])
+    while learner.n_rows < budget:
+        row = learner.n_rows
+        proposal = learner.propose()
+        replayed = replay is not None and row < replay_count
+        if replayed:
+            stored_u = replay["u"][row]
+            if not np.array_equal(stored_u, proposal.u):
+                result.mismatches += 1
+                result.warnings.append(f"row {row}: replayed command differs from the stored one by "
+                                       f"{np.max(np.abs(stored_u - proposal.u)):.3g}; using the stored row")
+            proposal.u, proposal.target = stored_u.copy(), replay["target"][row].copy()
+            outcome = Outcome(x=replay["x"][row].copy(), settled=bool(replay["settled"][row]),
+                              time_s=float(replay["plant_time_s"][row]))
+        else:
+            outcome = apply(proposal.u)
+            keep = bool(outcome.settled) or not learner.method.skip_unsettled
+            store.append_sample({
+                "u": proposal.u, "x": outcome.x, "target": proposal.target, "settled": outcome.settled,
+                "in_data": keep, "phase": proposal.phase, "plant_time_s": outcome.time_s, "wall_time": time.time(),
+            })
+        update = learner.tell(proposal.u, proposal.target, outcome)
+        target_error = float(np.linalg.norm(np.asarray(outcome.x) - proposal.target))
+        store.append_metrics({
+            "n": update.n, "n_xc": update.n_xc, "train_loss": update.train_loss,
+            "target_estimate": proposal.target_estimate, "target_error": target_error,
+            "learner_s": proposal.seconds + update.seconds,
+        })
+        states, extra = learner.state()
+        n = learner.n_rows
+        keep_ckpts = {k for k in store.checkpoints() if k % snapshot_every == 0} | {n}
+        store.write_checkpoint(n, states, extra, keep=keep_ckpts)
+        report = PointReport(n, budget, proposal, outcome, update, replayed)
+        for callback in callbacks:
+            callback.on_point(report)
+        result.n_rows = n
+        if stop.requested:
+            result.stopped_early = n < budget
+            break
+    return result
+
+
+def torch_threads(count: int | None) -> None:
+    """Pin torch's intra-op threads (determinism across machines needs the same count)."""
+    if count is not None:
+        torch.set_num_threads(count)

@@ -1,0 +1,60 @@
+"""The inverse-model learning objective (5.81) and its ablations (6.1), (6.3).
+
+For training points ``x in X~_c ∪ D_X`` and ``u = pi(x)``::
+
+    L = sum_x ||phi(u) - x||^2 + sum_i beta_i^2 s_i(u)^2 + eta ||u||^2        (5.81)
+
+The first term makes ``pi`` a right inverse of the learned forward model, the second keeps
+it where the forward model is certain (an upper bound of the true reaching error, Thm
+5.21), the third picks low commands among the infinitely many inverses (Ex. 5.23).
+Ablations: ``use_bound=False`` drops the second term (thesis 6.8.1), and the "no integral"
+ablation (6.8.2) is a choice of training points (:func:`training_points`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from aiml.estimate import as_tensor, beta_vector
+from aiml.protocols import ForwardModel
+
+
+class InverseObjective:
+    """Callable ``loss(u, x) -> scalar`` of (5.81) through a fixed forward model."""
+
+    def __init__(
+        self,
+        forward: ForwardModel,
+        beta: float | Sequence[float],
+        eta: float,
+        d: int,
+        use_bound: bool = True,
+        device: str = "cpu",
+    ) -> None:
+        self.forward = forward
+        self.beta2 = as_tensor(beta_vector(beta, d) ** 2, device)
+        self.eta = float(eta)
+        self.use_bound = use_bound
+
+    def __call__(self, u: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        if self.use_bound:
+            phi, s = self.forward.predict_with_error_scale(u)
+            bound = (self.beta2 * s**2).sum()
+        else:
+            phi, bound = self.forward.predict(u), u.new_zeros(())
+        reach = ((phi - x) ** 2).sum()
+        return reach + bound + self.eta * (u**2).sum()
+
+
+def training_points(integral_grid: np.ndarray, reachable: np.ndarray, data_x: np.ndarray, use_integral: bool) -> np.ndarray:
+    """The points the sum of (5.81) runs over: ``X~_c ∪ D_X`` (or ``D_X`` alone, ablation 6.3).
+
+    The data points are always included: they are surely reachable, and early on
+    ``X~_c`` is empty (thesis 5.5.1).
+    """
+    if not use_integral:
+        return np.asarray(data_x, dtype=np.float64)
+    return np.concatenate([integral_grid[reachable], data_x], axis=0)

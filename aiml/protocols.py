@@ -1,0 +1,233 @@
+"""The four plugin contracts: Plant, ForwardModel, InverseModel, Explorer.
+
+The core (loop, estimates, evaluation, storage, CLI) talks to plugins only through these
+Protocols. A plugin is a class with a nested pydantic ``Config`` model, built as
+``cls(config, ctx)`` where ``ctx`` is a :class:`PluginContext`; it uses no global RNG and
+takes no ``**kwargs``. Learned state goes through ``state_dict()`` as a flat mapping of
+names to NumPy arrays (stored as HDF5 datasets; never pickled) and comes back through
+``load_state_dict``.
+
+Shapes follow :mod:`aiml.types`: ``u`` ``(m,)`` or ``(N, m)``, ``x`` ``(d,)`` or ``(N, d)``.
+Tensors are float64 (kernel algebra is ill-conditioned: see thesis 5.5.1, calibration).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from aiml.types import Box, FloatArray, Outcome
+
+if TYPE_CHECKING:  # torch is heavy: only for type checkers
+    import torch
+
+StateDict = dict[str, np.ndarray]
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What every learner plugin needs to know about the plant it serves.
+
+    Attributes:
+        limits: the admissible commands ``U`` (Def. 5.1), usually ``[0, 1]^m``.
+        bounding_box: a box containing the reachable set ``X`` (Def. 5.37); the grids
+            of (5.79) are laid over it.
+        x_units: unit of the outcome coordinates (``"m"`` or ``"rad"``).
+    """
+
+    limits: Box
+    bounding_box: Box
+    x_units: str = "m"
+
+    @property
+    def m(self) -> int:
+        return self.limits.dim
+
+    @property
+    def d(self) -> int:
+        return self.bounding_box.dim
+
+
+@dataclass
+class PluginContext:
+    """Everything a plugin constructor may use besides its own config.
+
+    Attributes:
+        rng: a generator derived from the run seed for this plugin alone; the only
+            source of randomness a plugin may use (seeded determinism).
+        torch_seed: a seed for a private ``torch.Generator`` (weight initialisation).
+        device: ``"cpu"``, ``"cuda"`` or ``"cuda:N"``; plugins must run on the CPU.
+        problem: the plant's limits and bounding box (``None`` while building the plant).
+    """
+
+    rng: np.random.Generator
+    torch_seed: int = 0
+    device: str = "cpu"
+    problem: Problem | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A system that holds a command until equilibrium: the true forward model (Def. 5.4).
+
+    Attributes:
+        limits: admissible commands ``U``; ``apply`` refuses commands outside it.
+        bounding_box: contains every reachable ``x`` (the plant's default; a run may
+            override it).
+        u0: the manually chosen first command ``(m,)`` (thesis 6.1).
+        x_units: unit of ``x`` (``"m"`` or ``"rad"``).
+        antagonistic_pairs: index pairs ``(i, j)`` of inputs that act against each other,
+            used by the antagonistic start noise; inputs in no pair get plain noise.
+    """
+
+    Config: ClassVar[type]
+    limits: Box
+    bounding_box: Box
+    u0: FloatArray
+    x_units: str
+    antagonistic_pairs: tuple[tuple[int, int], ...]
+
+    def apply(self, u: FloatArray) -> Outcome:
+        """Hold command ``u`` ``(m,)`` until equilibrium and report the outcome."""
+        ...
+
+    def apply_batch(self, commands: FloatArray) -> list[Outcome]:
+        """Apply ``commands`` ``(N, m)`` independently (a simulator may parallelise)."""
+        ...
+
+    @classmethod
+    def method_defaults(cls, config: Any) -> dict[str, Any]:
+        """Settings of the method that suit this plant (built with ``config``), as a nested mapping.
+
+        A classmethod, so that ``aiml config validate`` can resolve a config without
+        connecting to hardware.
+
+        Keys are config sections (``"method"``, ``"forward"``, ``"inverse"``,
+        ``"explorer"``) mapping to field values, e.g.
+        ``{"method": {"beta": [2, 2], "c": 0.02}, "forward": {"length_scale": 0.2}}``.
+        The run config overrides them; a section's keys that the chosen plugin does not
+        know are ignored (they were meant for another backend).
+        """
+        ...
+
+    def close(self) -> None:
+        """Release hardware or worker pools; safe to call twice."""
+        ...
+
+
+@runtime_checkable
+class KnowsTrueReachableSet(Protocol):
+    """Optional plant capability: the true reachable set ``X`` (for oracles and metrics)."""
+
+    def true_reachable(self, x: FloatArray) -> np.ndarray:
+        """Boolean mask ``(N,)``: which rows of ``x`` ``(N, d)`` lie in ``X``."""
+        ...
+
+    def distance_to_reachable(self, x: FloatArray) -> FloatArray:
+        """Distance ``(N,)`` from each row of ``x`` to ``X`` (0 inside), an upper bound."""
+        ...
+
+
+@runtime_checkable
+class HasTargets(Protocol):
+    """Optional plant capability: named evaluation target sets such as ``grid137``."""
+
+    target_names: tuple[str, ...]
+
+    def targets(self, name: str) -> FloatArray:
+        """The target set ``(K, d)`` called ``name``; ``KeyError`` if unknown."""
+        ...
+
+
+@runtime_checkable
+class ForwardModel(Protocol):
+    """A learned forward model ``phi: U -> R^d`` with a point-wise error scale (Def. 5.17).
+
+    All query methods take and return float64 torch tensors and are differentiable in
+    ``u``: the inverse model is trained through them.
+    """
+
+    Config: ClassVar[type]
+
+    @property
+    def n(self) -> int:
+        """Number of data points the model holds."""
+        ...
+
+    def fit(self, commands: FloatArray, outcomes: FloatArray) -> None:
+        """Refit from scratch on ``commands`` ``(n, m)`` and ``outcomes`` ``(n, d)``."""
+        ...
+
+    def add(self, u: FloatArray, x: FloatArray) -> None:
+        """Add one data point (``(m,)``, ``(d,)``); cheaper than a refit."""
+        ...
+
+    def predict(self, u: torch.Tensor) -> torch.Tensor:
+        """``phi(u)``: ``(N, m)`` -> ``(N, d)`` (4.18)."""
+        ...
+
+    def error_scale(self, u: torch.Tensor) -> torch.Tensor:
+        """``s_i(u)``: ``(N, m)`` -> ``(N, d)``, so that ``|phi_hat_i - phi_i| <= ||phi_hat_i|| s_i`` (4.19)."""
+        ...
+
+    def predict_with_error_scale(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both of the above, sharing the kernel evaluations: ``((N, d), (N, d))``."""
+        ...
+
+    def prepare(self) -> None:
+        """Precompute whatever makes many queries fast after a change of data (optional work)."""
+        ...
+
+    def state_dict(self) -> StateDict: ...
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None: ...
+
+
+#: ``loss(u_pred, x) -> scalar``: the training objective handed to an inverse model.
+InverseLoss = Callable[["torch.Tensor", "torch.Tensor"], "torch.Tensor"]
+
+
+@runtime_checkable
+class InverseModel(Protocol):
+    """A learned inverse ``pi: R^d -> U`` (Def. 5.18), defined on all of ``R^d``."""
+
+    Config: ClassVar[type]
+
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        """``pi(x)``: ``(N, d)`` -> ``(N, m)`` inside ``limits``; differentiable in the weights."""
+        ...
+
+    def train(self, loss: InverseLoss, points: torch.Tensor, epochs: int) -> float:
+        """Run ``epochs`` optimisation steps of ``loss(pi(points), points)``; return the last loss."""
+        ...
+
+    def state_dict(self) -> StateDict: ...
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None: ...
+
+
+@runtime_checkable
+class Explorer(Protocol):
+    """Chooses the next target ``x*`` (thesis 5.4); ``u = pi(x*)`` is then applied."""
+
+    Config: ClassVar[type]
+
+    def propose(self, ctx: Any) -> FloatArray:
+        """The next target ``(d,)`` given an :class:`aiml.estimate.ExplorationContext`."""
+        ...
+
+    def state_dict(self) -> StateDict: ...
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None: ...
+
+
+ROLES: dict[str, type] = {
+    "plant": Plant,
+    "forward": ForwardModel,
+    "inverse": InverseModel,
+    "explorer": Explorer,
+}

@@ -1,0 +1,43 @@
+"""The run-file schema: name, version, layout (documented in ``docs/file-format.md``).
+
+Version history:
+
+- 1: first version.
+
+A file whose ``schema_version`` is newer than :data:`SCHEMA_VERSION` is refused with a
+clear message (upgrade aiml); older versions would be migrated by explicit functions in
+:data:`MIGRATIONS` (none yet).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+SCHEMA_NAME = "aiml-run"
+SCHEMA_VERSION = 1
+
+#: columns of ``/samples``: name -> (dtype, per-row shape key). "m"/"d" are resolved per run.
+SAMPLE_COLUMNS: dict[str, tuple[str, str]] = {
+    "u": ("f8", "m"),  # command applied, U units
+    "x": ("f8", "d"),  # equilibrium reached, x units
+    "target": ("f8", "d"),  # target x* the command was meant for (NaN for u0)
+    "settled": ("bool", ""),  # plant reached equilibrium in time
+    "in_data": ("bool", ""),  # added to the forward model's data
+    "phase": ("i1", ""),  # 0 = u0, 1 = bootstrap noise, 2 = exploration
+    "plant_time_s": ("f8", ""),  # time the plant needed (simulated or wall seconds)
+    "wall_time": ("f8", ""),  # UNIX time the row was committed
+}
+
+#: columns of ``/metrics``, one row per sample, committed together with it.
+METRIC_COLUMNS: dict[str, str] = {
+    "n": "i8",  # data points after this row
+    "n_xc": "i8",  # integral-grid points in X~_c after training
+    "train_loss": "f8",  # last value of (5.81)
+    "target_estimate": "f8",  # eps_beta(x*) before applying (x units)
+    "target_error": "f8",  # ||x - x*|| reached (x units)
+    "learner_s": "f8",  # seconds of forward update + training + exploration
+}
+
+PHASE_NAMES = {0: "u0", 1: "bootstrap", 2: "explore"}
+
+MIGRATIONS: dict[int, Callable[[object], None]] = {}

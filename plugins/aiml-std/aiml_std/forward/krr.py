@@ -1,0 +1,571 @@
+"""Kernel ridge regression forward model with the RKHS error scale (thesis 4.1, Def. 5.17).
+
+Per output ``j`` the model is kernel ridge regression with a Gaussian kernel
+``k(u, u') = exp(-1/2 sum_k (u_k - u'_k)^2 / l_jk^2)`` (4.1), a constant mean prior ``m_j``
+and a regulariser ``sigma_j``:
+
+- ``G = K + sigma^2 I``, ``phi_j(u) = (x_j - m_j)^T G^-1 kappa(u) + m_j``                 (4.18)
+- ``s_j(u)^2 = k(u,u) - kappa^T G^-1 kappa - sigma^2 kappa^T G^-2 kappa``                (4.20)
+  so that ``|phi_hat_j(u) - phi_j(u)| <= ||phi_hat_j||_H s_j(u)`` (4.19) for every
+  ``phi_hat_j`` in the RKHS (tighter than the GP standard deviation, Prop. 4.20)
+- ``||phi_j||_H = sqrt((x_j - m_j)^T G^-1 K G^-1 (x_j - m_j))``                            (4.16)
+
+Numerics (thesis 5.5.1, ``calibration.md``): ``sigma = 1e-3`` makes ``G`` ill-conditioned
+(condition numbers ~1e8) and ``s^2`` is a difference of nearly equal numbers, so all kernel
+algebra is float64. ``G`` is held as a Cholesky factor ``L`` that grows by one bordered row
+per added point (O(n^2)), refactored from the data every ``refactor_every`` points. The
+state is a deterministic function of the sequence of added points: ``fit`` replays ``add``
+row by row and ``load_state_dict`` replays ``fit``, so a reloaded model is bit-identical.
+
+Query cost is dominated by one ``(N, n) x (n, n)`` product per call: ``prepare`` folds both
+quadratic forms of (4.20) into ``B = G^-1 + sigma^2 G^-2``, and two hand-written autograd
+Functions (the Gaussian kernel matrix and the row-wise quadratic form) reuse their forward
+products in the backward pass, so a forward+backward costs about one large GEMM.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from aiml.errors import UsageError
+from aiml.protocols import PluginContext, StateDict
+from aiml.types import FloatArray
+
+__all__ = ["KernelRidgeForward", "gaussian_kernel", "row_quadratic_form"]
+
+_DTYPE = torch.float64
+#: floor of ``s^2`` before the square root: keeps ``d s / d s^2 = 1 / (2 s)`` finite (s >= 1e-15).
+_S2_FLOOR = 1e-30
+#: initial capacity of the growing data / Cholesky buffers (doubled when full).
+_INITIAL_CAPACITY = 64
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+
+# ---------------------------------------------------------------------------------------------
+# autograd Functions of the hot path
+# ---------------------------------------------------------------------------------------------
+
+
+class _GaussianKernel(torch.autograd.Function):
+    """``K_ij = exp(-1/2 ||a_i - b_j||^2)`` for pre-scaled inputs ``a`` ``(N, m)``, ``b`` ``(n, m)``.
+
+    Squared distances use the expansion ``||a||^2 + ||b||^2 - 2 a.b`` (one small matmul),
+    clamped at 0. The backward is written by hand, ``dK_ij/da_i = -K_ij (a_i - b_j)``, so it
+    needs one elementwise product, a row sum and one ``(N, n) x (n, m)`` product instead of an
+    autograd graph of four ``(N, n)`` intermediates.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        a2 = (a * a).sum(1, keepdim=True)
+        b2 = (b * b).sum(1)
+        K = torch.addmm(a2 + b2, a, b.T, beta=1.0, alpha=-2.0)
+        K.clamp_(min=0.0).mul_(-0.5).exp_()
+        ctx.save_for_backward(a, b, K)
+        return K
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, grad_K: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        a, b, K = ctx.saved_tensors
+        W = grad_K * K
+        grad_a = grad_b = None
+        if ctx.needs_input_grad[0]:
+            grad_a = torch.addmm(-a * W.sum(1, keepdim=True), W, b)  # W b - a rowsum(W)
+        if ctx.needs_input_grad[1]:
+            grad_b = torch.addmm(-b * W.sum(0)[:, None], W.T, a)  # W^T a - b colsum(W)
+        return grad_a, grad_b
+
+
+class _RowQuadraticForm(torch.autograd.Function):
+    """``q_i = K_i^T B K_i`` for each row ``K_i`` of ``K`` ``(N, n)`` and a symmetric ``B`` ``(n, n)``.
+
+    The forward's product ``K B`` is saved: the backward ``dL/dK = 2 g[:, None] * (K B)`` (B
+    symmetric) then costs no further ``N x n x n`` GEMM.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, K: torch.Tensor, B: torch.Tensor) -> torch.Tensor:
+        KB = K @ B
+        ctx.save_for_backward(K, KB)
+        return torch.linalg.vecdot(KB, K, dim=1)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, grad_q: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        K, KB = ctx.saved_tensors
+        grad_K = grad_B = None
+        if ctx.needs_input_grad[0]:
+            grad_K = KB * (2.0 * grad_q)[:, None]
+        if ctx.needs_input_grad[1]:  # dq_i/dB = K_i K_i^T (valid for any B)
+            grad_B = (K * grad_q[:, None]).T @ K
+        return grad_K, grad_B
+
+
+def gaussian_kernel(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Gaussian kernel matrix ``(N, n)`` of inputs already divided by the length-scales (4.1)."""
+    return _GaussianKernel.apply(a, b)
+
+
+def row_quadratic_form(K: torch.Tensor, B: torch.Tensor) -> torch.Tensor:
+    """``rowsum((K B) * K)`` ``(N,)`` for symmetric ``B``, with a backward that reuses ``K B``."""
+    return _RowQuadraticForm.apply(K, B)
+
+
+def _safe_sqrt(s2: torch.Tensor) -> torch.Tensor:
+    """``sqrt(max(s2, 0))`` whose gradient is never NaN or inf (0 below a 1e-30 floor)."""
+    return torch.sqrt(torch.clamp(s2, min=_S2_FLOOR))
+
+
+# ---------------------------------------------------------------------------------------------
+# the model
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Group:
+    """Outputs sharing length-scales and regulariser, hence one kernel matrix and one factor."""
+
+    outputs: list[int]  # output columns this group serves
+    length_scale: torch.Tensor  # (m,)
+    sigma2: float
+    floor: float  # lower clamp of a new Cholesky pivot L_nn^2
+    U_scaled: torch.Tensor  # (cap, m): (u - centre) / l of the data
+    L: torch.Tensor  # (cap, cap): lower Cholesky factor of G in its leading (n, n) block
+    # filled by prepare():
+    data: torch.Tensor | None = None  # (n, m) contiguous copy of U_scaled[:n]
+    alpha: torch.Tensor | None = None  # (n, len(outputs)): G^-1 (X - m)
+    B: torch.Tensor | None = None  # (n, n): G^-1 + sigma^2 G^-2 ("rkhs") or G^-1 ("gp")
+
+
+class KernelRidgeForward:
+    """Kernel ridge regression forward model ``phi`` with the error scale ``s`` (4.18, 4.20).
+
+    Built as ``KernelRidgeForward(config, ctx)``; ``ctx.problem`` gives ``m`` (the commands'
+    box, ``limits``) and ``d`` (the outcomes' ``bounding_box``, whose centre is the default
+    mean prior). Query methods take ``(N, m)`` float64 tensors (a ``(m,)`` tensor gives
+    ``(d,)`` results) and are differentiable in ``u``.
+    """
+
+    class Config(BaseModel):
+        """Options of the ``krr`` forward model (thesis 6.1 defaults: l = 0.2, sigma = 1e-3)."""
+
+        model_config = ConfigDict(extra="forbid")
+
+        length_scale: PositiveFloat | list[PositiveFloat] | list[list[PositiveFloat]] = Field(
+            0.2,
+            description=(
+                "Gaussian kernel length-scale l > 0 in units of u (u in [0, 1]): one value for all inputs, "
+                "m values (one per input dimension), or d lists of m values (one list per output dimension)"
+            ),
+        )
+        sigma: NonNegativeFloat | list[NonNegativeFloat] = Field(
+            1e-3,
+            description=(
+                "regulariser sigma >= 0 of G = K + sigma^2 I (4.12), in x units per unit RKHS norm; "
+                "one value or d values (one per output)"
+            ),
+        )
+        mean_prior: list[FiniteFloat] | None = Field(
+            None,
+            description=(
+                "constant mean prior m_j per output (4.17), d values in x units; "
+                "None = the centre of the problem's bounding box"
+            ),
+        )
+        error_scale: Literal["rkhs", "gp"] = Field(
+            "rkhs",
+            description=(
+                "'rkhs': s(u) of (4.20), the bound of Thm 4.16; "
+                "'gp': sqrt of the Gaussian-process variance (4.42), looser (Prop. 4.20), for comparison"
+            ),
+        )
+        refactor_every: int = Field(
+            200,
+            ge=1,
+            description="full Cholesky refactorisation from the data every k added points (count, >= 1)",
+        )
+
+    def __init__(self, config: Config, ctx: PluginContext) -> None:
+        if ctx.problem is None:
+            raise UsageError("forward model 'krr' needs the plant's problem (ctx.problem is None)")
+        self.config = config
+        self._device = torch.device(ctx.device)
+        m, d = ctx.problem.m, ctx.problem.d
+        self._m, self._d = m, d
+        self._gp = config.error_scale == "gp"
+        self._refactor_every = int(config.refactor_every)
+
+        ls = self._parse_length_scale(config.length_scale, m, d)
+        sigma = self._parse_per_output("sigma", config.sigma, d)
+        if config.mean_prior is None:
+            mean = 0.5 * (ctx.problem.bounding_box.low_array + ctx.problem.bounding_box.high_array)
+        else:
+            mean = self._parse_per_output("mean_prior", config.mean_prior, d, scalar_ok=False)
+        self._length_scales = ls
+        self._sigmas = sigma
+        self._mean_np = mean
+        self._mean = torch.as_tensor(mean, dtype=_DTYPE, device=self._device)
+        # distances are translation invariant: centring u on the limits' centre halves ||u||
+        # and so the rounding error of the expansion ||a||^2 + ||b||^2 - 2 a.b.
+        limits = ctx.problem.limits
+        self._centre = torch.as_tensor(0.5 * (limits.low_array + limits.high_array), dtype=_DTYPE, device=self._device)
+
+        # group outputs with identical (length-scales, sigma): usually one group for all
+        keys: dict[tuple[tuple[float, ...], float], list[int]] = {}
+        for j in range(d):
+            keys.setdefault((tuple(ls[j].tolist()), float(sigma[j])), []).append(j)
+        self._group_keys = list(keys.items())
+        cols = [j for _, outs in self._group_keys for j in outs]
+        self._perm: torch.Tensor | None = (
+            None if cols == list(range(d)) else torch.as_tensor(np.argsort(cols), device=self._device)
+        )
+        self._reset(_INITIAL_CAPACITY)
+
+    # ------------------------------------------------------------------ config parsing
+
+    @staticmethod
+    def _parse_length_scale(value: float | list[float] | list[list[float]], m: int, d: int) -> FloatArray:
+        """Length-scales as a ``(d, m)`` array, or ``UsageError`` naming ``length_scale``."""
+        hint = "give one value, m values (one per input) or d lists of m values (one per output)"
+        if isinstance(value, int | float):
+            return np.full((d, m), float(value))
+        if len(value) > 0 and all(isinstance(v, list) for v in value):
+            if len(value) != d:
+                raise UsageError(
+                    f"forward.length_scale: got {len(value)} lists but the outcome has d = {d} dimensions ({hint})"
+                )
+            for j, row in enumerate(value):
+                if len(row) != m:
+                    raise UsageError(
+                        f"forward.length_scale[{j}]: got {len(row)} values but the command has m = {m} "
+                        f"dimensions ({hint})"
+                    )
+            return np.asarray(value, dtype=np.float64)
+        if len(value) != m:
+            raise UsageError(
+                f"forward.length_scale: got {len(value)} values but the command has m = {m} dimensions ({hint})"
+            )
+        return np.tile(np.asarray(value, dtype=np.float64), (d, 1))
+
+    @staticmethod
+    def _parse_per_output(name: str, value: float | list[float], d: int, scalar_ok: bool = True) -> FloatArray:
+        """A per-output option as a ``(d,)`` array, or ``UsageError`` naming it."""
+        if isinstance(value, int | float):
+            if not scalar_ok:
+                raise UsageError(f"forward.{name}: expected a list of d = {d} values")
+            return np.full(d, float(value))
+        if len(value) != d:
+            raise UsageError(
+                f"forward.{name}: got {len(value)} values but the outcome has d = {d} dimensions "
+                f"(give {'one value or ' if scalar_ok else ''}{d} values, one per output)"
+            )
+        return np.asarray(value, dtype=np.float64)
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def n(self) -> int:
+        """Number of data points the model holds."""
+        return self._n
+
+    @property
+    def m(self) -> int:
+        return self._m
+
+    @property
+    def d(self) -> int:
+        return self._d
+
+    @property
+    def length_scales(self) -> FloatArray:
+        """Length-scales ``(d, m)`` in u units (row j: output j)."""
+        return self._length_scales.copy()
+
+    @property
+    def sigmas(self) -> FloatArray:
+        """Regularisers ``(d,)``."""
+        return self._sigmas.copy()
+
+    @property
+    def mean_prior(self) -> FloatArray:
+        """Constant mean prior ``(d,)`` in x units."""
+        return self._mean_np.copy()
+
+    # ------------------------------------------------------------------ data
+
+    def _reset(self, capacity: int) -> None:
+        """Forget all data; allocate empty buffers of ``capacity`` points."""
+        dev = self._device
+        self._n = 0
+        self._version = 0
+        self._prepared_version = -1
+        self._U = torch.zeros(capacity, self._m, dtype=_DTYPE, device=dev)
+        self._X = torch.zeros(capacity, self._d, dtype=_DTYPE, device=dev)
+        self._groups: list[_Group] = []
+        for (ls, sigma), outs in self._group_keys:
+            sigma2 = sigma * sigma
+            self._groups.append(
+                _Group(
+                    outputs=outs,
+                    length_scale=torch.as_tensor(ls, dtype=_DTYPE, device=dev),
+                    sigma2=sigma2,
+                    floor=max(sigma2, 1e-12) * 1e-3,
+                    U_scaled=torch.zeros(capacity, self._m, dtype=_DTYPE, device=dev),
+                    L=torch.zeros(capacity, capacity, dtype=_DTYPE, device=dev),
+                )
+            )
+
+    def _grow(self) -> None:
+        """Double the capacity of every buffer, keeping the data (deterministic in n)."""
+        old = self._U.shape[0]
+        new = 2 * old
+
+        def bigger(t: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+            out = torch.zeros(shape, dtype=_DTYPE, device=self._device)
+            out[tuple(slice(0, s) for s in t.shape)] = t
+            return out
+
+        self._U = bigger(self._U, (new, self._m))
+        self._X = bigger(self._X, (new, self._d))
+        for g in self._groups:
+            g.U_scaled = bigger(g.U_scaled, (new, self._m))
+            g.L = bigger(g.L, (new, new))
+
+    def _check_data(self, commands: Any, outcomes: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        U = np.asarray(commands, dtype=np.float64)
+        X = np.asarray(outcomes, dtype=np.float64)
+        if U.ndim != 2 or U.shape[1] != self._m:
+            raise ValueError(f"commands must have shape (n, {self._m}), got {U.shape}")
+        if X.ndim != 2 or X.shape != (U.shape[0], self._d):
+            raise ValueError(f"outcomes must have shape ({U.shape[0]}, {self._d}), got {X.shape}")
+        if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
+            raise ValueError("commands and outcomes must be finite")
+        return (
+            torch.as_tensor(U, dtype=_DTYPE).to(self._device),
+            torch.as_tensor(X, dtype=_DTYPE).to(self._device),
+        )
+
+    def fit(self, commands: FloatArray, outcomes: FloatArray) -> None:
+        """Refit from scratch on ``commands`` ``(n, m)`` and ``outcomes`` ``(n, d)``.
+
+        Implemented as replaying :meth:`add` row by row from an empty model, so that
+        ``fit(U, X)`` is bit-identical to the same points added one at a time (including the
+        periodic refactorisations at n = k, 2k, ...).
+        """
+        U, X = self._check_data(commands, outcomes)
+        self._reset(_INITIAL_CAPACITY)
+        for i in range(U.shape[0]):
+            self._append(U[i], X[i])
+        self._version += 1
+
+    def add(self, u: FloatArray, x: FloatArray) -> None:
+        """Add one data point ``u`` ``(m,)``, ``x`` ``(d,)`` with an O(n^2) bordered Cholesky update."""
+        u_arr = np.asarray(u, dtype=np.float64)
+        x_arr = np.asarray(x, dtype=np.float64)
+        if u_arr.shape != (self._m,) or x_arr.shape != (self._d,):
+            raise ValueError(
+                f"add needs u of shape ({self._m},) and x of shape ({self._d},), got {u_arr.shape}, {x_arr.shape}"
+            )
+        U, X = self._check_data(u_arr[None], x_arr[None])
+        self._append(U[0], X[0])
+        self._version += 1
+
+    def _append(self, u: torch.Tensor, x: torch.Tensor) -> None:
+        """Append one point and border the Cholesky factor of every group by one row.
+
+        With ``L L^T = G_n``, the new row is ``l = L^-1 k_new`` and the pivot
+        ``sqrt(1 + sigma^2 - l.l)`` (k(u,u) = 1), clamped below at ``floor`` so that an input
+        repeated exactly (or within rounding) gives a tiny positive pivot, never NaN.
+        Every ``refactor_every``-th point the factors are recomputed from the data.
+        """
+        n = self._n
+        if n == self._U.shape[0]:
+            self._grow()
+        self._U[n] = u
+        self._X[n] = x
+        for g in self._groups:
+            us = (u - self._centre) / g.length_scale
+            g.U_scaled[n] = us
+            if n == 0:
+                pivot2 = torch.full((), 1.0 + g.sigma2, dtype=_DTYPE, device=self._device)
+            else:
+                k_new = gaussian_kernel(g.U_scaled[:n], us[None])  # (n, 1)
+                row = torch.linalg.solve_triangular(g.L[:n, :n], k_new, upper=False)
+                g.L[n, :n] = row[:, 0]
+                pivot2 = (1.0 + g.sigma2) - torch.dot(row[:, 0], row[:, 0])
+            g.L[n, n] = torch.sqrt(torch.clamp(pivot2, min=g.floor))
+        self._n = n + 1
+        if self._n % self._refactor_every == 0:
+            self._refactor()
+
+    def _kernel_matrix(self, g: _Group) -> torch.Tensor:
+        """The data's kernel matrix ``K`` ``(n, n)`` of group ``g``, with the exact diagonal 1."""
+        data = g.U_scaled[: self._n]
+        K = gaussian_kernel(data, data)
+        K.diagonal().fill_(1.0)
+        return K
+
+    def _refactor(self) -> None:
+        """Recompute every Cholesky factor of ``G = K + sigma^2 I`` from the data (removes drift).
+
+        If LAPACK's Cholesky fails or gives a pivot below the floor (sigma ~ 0 with repeated
+        inputs), fall back to the bordered algorithm with the same clamped pivots as ``add``.
+        """
+        n = self._n
+        for g in self._groups:
+            G = self._kernel_matrix(g)
+            G.diagonal().add_(g.sigma2)
+            L, info = torch.linalg.cholesky_ex(G)
+            if int(info) != 0 or bool((L.diagonal() ** 2 < g.floor).any()):
+                L = self._bordered_cholesky(G, g.floor)
+            g.L[:n, :n] = L
+
+    @staticmethod
+    def _bordered_cholesky(G: torch.Tensor, floor: float) -> torch.Tensor:
+        """Row-by-row Cholesky of ``G`` with pivots clamped at ``floor`` (robust, slower fallback)."""
+        n = G.shape[0]
+        L = torch.zeros_like(G)
+        L[0, 0] = torch.sqrt(torch.clamp(G[0, 0], min=floor))
+        for i in range(1, n):
+            row = torch.linalg.solve_triangular(L[:i, :i], G[i, :i, None], upper=False)[:, 0]
+            L[i, :i] = row
+            L[i, i] = torch.sqrt(torch.clamp(G[i, i] - torch.dot(row, row), min=floor))
+        return L
+
+    def cholesky_factor(self, output: int = 0) -> FloatArray:
+        """The lower Cholesky factor ``(n, n)`` of ``G`` used for ``output`` (diagnostics, tests)."""
+        for g in self._groups:
+            if output in g.outputs:
+                return g.L[: self._n, : self._n].detach().cpu().numpy().copy()
+        raise IndexError(f"output {output} out of range for d = {self._d}")
+
+    # ------------------------------------------------------------------ precomputation
+
+    def prepare(self) -> None:
+        """Precompute ``alpha = G^-1 (X - m)`` and ``B = G^-1 + sigma^2 G^-2`` (4.18, 4.20).
+
+        With ``B`` the error scale is ``s^2 = k(u,u) - kappa^T B kappa``: one ``(N, n) x (n, n)``
+        product per query instead of two. In ``"gp"`` mode ``B = G^-1`` (4.42). ``G^-1`` comes
+        from the Cholesky factor (``cholesky_inverse``); ``B`` is symmetrised. Done once per
+        change of data; the query methods call it when needed.
+        """
+        if self._prepared_version == self._version:
+            return
+        n = self._n
+        for g in self._groups:
+            if n == 0:
+                g.data = g.alpha = g.B = None
+                continue
+            L = g.L[:n, :n].contiguous()
+            g.data = g.U_scaled[:n].clone()
+            resid = self._X[:n, g.outputs] - self._mean[g.outputs]
+            g.alpha = torch.cholesky_solve(resid, L, upper=False)
+            Ginv = torch.cholesky_inverse(L, upper=False)
+            B = Ginv if (self._gp or g.sigma2 == 0.0) else torch.addmm(Ginv, Ginv, Ginv, alpha=g.sigma2)
+            g.B = 0.5 * (B + B.T)
+        self._prepared_version = self._version
+
+    # ------------------------------------------------------------------ queries
+
+    def _as_query(self, u: torch.Tensor | FloatArray) -> tuple[torch.Tensor, bool]:
+        t = u if isinstance(u, torch.Tensor) else torch.as_tensor(np.asarray(u, dtype=np.float64))
+        t = t.to(device=self._device, dtype=_DTYPE)
+        single = t.ndim == 1
+        if single:
+            t = t[None]
+        if t.ndim != 2 or t.shape[1] != self._m:
+            raise ValueError(f"u must have shape (N, {self._m}) or ({self._m},), got {tuple(u.shape)}")
+        return t, single
+
+    def _query(self, u: torch.Tensor, want_pred: bool, want_s: bool) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """``phi(u)`` and/or ``s(u)`` for ``(N, m)`` inputs, one kernel matrix per group."""
+        N = u.shape[0]
+        if self._n == 0:  # keep the result attached to u's graph (zero gradient, not an error)
+            zero = 0.0 * u[:, :1]
+            pred = self._mean.expand(N, self._d) + zero if want_pred else None
+            s = torch.ones(N, self._d, dtype=_DTYPE, device=self._device) + zero if want_s else None
+            return pred, s
+        self.prepare()
+        preds: list[torch.Tensor] = []
+        scales: list[torch.Tensor] = []
+        for g in self._groups:
+            assert g.data is not None and g.alpha is not None and g.B is not None
+            K = gaussian_kernel((u - self._centre) / g.length_scale, g.data)
+            if want_pred:
+                preds.append(torch.addmm(self._mean[g.outputs], K, g.alpha))
+            if want_s:
+                q = row_quadratic_form(K, g.B)
+                scales.append(_safe_sqrt(1.0 - q)[:, None].expand(N, len(g.outputs)))
+        return (self._assemble(preds) if want_pred else None, self._assemble(scales) if want_s else None)
+
+    def _assemble(self, parts: list[torch.Tensor]) -> torch.Tensor:
+        out = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+        return out if self._perm is None else out[:, self._perm]
+
+    def predict(self, u: torch.Tensor) -> torch.Tensor:
+        """``phi(u) = (x - m)^T G^-1 kappa(u) + m`` (4.18): ``(N, m)`` -> ``(N, d)``; the mean prior if n = 0."""
+        t, single = self._as_query(u)
+        pred, _ = self._query(t, True, False)
+        assert pred is not None
+        return pred[0] if single else pred
+
+    def error_scale(self, u: torch.Tensor) -> torch.Tensor:
+        """``s_j(u)`` of (4.20) (or the GP std (4.42) in ``"gp"`` mode): ``(N, m)`` -> ``(N, d)``; 1 if n = 0.
+
+        ``s^2 = 1 - kappa^T B kappa`` is clamped at 0 (rounding) and its square root has a
+        finite gradient everywhere (floor 1e-30 on ``s^2``, so ``s >= 1e-15``).
+        """
+        t, single = self._as_query(u)
+        _, s = self._query(t, False, True)
+        assert s is not None
+        return s[0] if single else s
+
+    def predict_with_error_scale(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(phi(u), s(u))``, both ``(N, d)``, sharing the kernel matrix ``kappa(u)``."""
+        t, single = self._as_query(u)
+        pred, s = self._query(t, True, True)
+        assert pred is not None and s is not None
+        return (pred[0], s[0]) if single else (pred, s)
+
+    def rkhs_norm(self) -> FloatArray:
+        """``||phi_j||_H = sqrt((x_j - m_j)^T G^-1 K G^-1 (x_j - m_j))`` (4.16) per output, ``(d,)``."""
+        out = np.zeros(self._d)
+        if self._n == 0:
+            return out
+        self.prepare()
+        for g in self._groups:
+            assert g.alpha is not None
+            K = self._kernel_matrix(g)
+            norm2 = (g.alpha * (K @ g.alpha)).sum(0).clamp(min=0.0)
+            out[g.outputs] = torch.sqrt(norm2).cpu().numpy()
+        return out
+
+    # ------------------------------------------------------------------ state
+
+    def state_dict(self) -> StateDict:
+        """The data (``commands`` ``(n, m)``, ``outcomes`` ``(n, d)``); the rest is recomputed by replay."""
+        return {
+            "commands": self._U[: self._n].cpu().numpy().copy(),
+            "outcomes": self._X[: self._n].cpu().numpy().copy(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
+        """Rebuild from :meth:`state_dict` by replaying the adds: bit-identical to the original."""
+        missing = {"commands", "outcomes"} - set(state)
+        if missing:
+            raise UsageError(f"krr state is missing {', '.join(sorted(missing))}")
+        commands = np.asarray(state["commands"], dtype=np.float64)
+        outcomes = np.asarray(state["outcomes"], dtype=np.float64)
+        if commands.size == 0:  # an empty dataset may come back from storage as shape (0,)
+            commands, outcomes = commands.reshape(0, self._m), outcomes.reshape(0, self._d)
+        self.fit(commands, outcomes)

@@ -1,0 +1,100 @@
+"""``mlp``: the thesis's inverse model, a feed-forward network trained with Adam (4.2, Def. 5.18).
+
+``pi(x) = low + (high - low) * sigmoid(W3 relu(W2 relu(W1 x~ + b1) + b2) + b3)`` with the
+input ``x~`` scaled from the bounding box to ``[-1, 1]^d``: the sigmoid output keeps every
+command inside the plant's limits, and ``pi`` is defined on all of ``R^d`` (so the error
+estimate can be evaluated anywhere, Thm 5.19). Training is full-batch: each "epoch" is
+one Adam step on the whole objective (5.81), run after every new data point; the
+optimiser's moments persist across points and are part of the checkpoint.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from aiml.errors import UsageError
+from aiml.protocols import InverseLoss, PluginContext, StateDict
+
+
+class MLPInverse:
+    """Neural inverse model ``pi: R^d -> U``."""
+
+    class Config(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+        width: int = Field(64, ge=1, le=4096, description="units per hidden layer (count)")
+        hidden_layers: int = Field(2, ge=1, le=8, description="number of hidden ReLU layers (thesis: 2)")
+        lr: float = Field(5e-4, gt=0, le=1.0, description="Adam learning rate alpha_pi (thesis 6.1: 5e-4)")
+        scale_inputs: bool = Field(True, description="map the bounding box to [-1, 1]^d before the first layer")
+
+    def __init__(self, config: Config, ctx: PluginContext) -> None:
+        if ctx.problem is None:
+            raise UsageError("mlp inverse model needs the plant's limits and bounding box")
+        self.config = config
+        self.device = torch.device(ctx.device)
+        problem = ctx.problem
+        dd = dict(dtype=torch.float64, device=self.device)
+        self._low = torch.as_tensor(problem.limits.low_array, **dd)
+        self._span = torch.as_tensor(problem.limits.width, **dd)
+        box = problem.bounding_box
+        self._x_centre = torch.as_tensor((box.low_array + box.high_array) / 2, **dd)
+        self._x_half = torch.as_tensor(box.width / 2, **dd)
+        layers: list[torch.nn.Module] = []
+        sizes = [problem.d] + [config.width] * config.hidden_layers
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            layers += [torch.nn.Linear(fan_in, fan_out), torch.nn.ReLU()]
+        layers.append(torch.nn.Linear(sizes[-1], problem.m))
+        self.net = torch.nn.Sequential(*layers).to(**dd)
+        generator = torch.Generator().manual_seed(int(ctx.torch_seed))
+        with torch.no_grad():  # PyTorch's default init, but from the run's own generator
+            for layer in self.net:
+                if isinstance(layer, torch.nn.Linear):
+                    bound = 1.0 / np.sqrt(layer.in_features)
+                    layer.weight.copy_(torch.empty(layer.weight.shape, dtype=torch.float64).uniform_(-bound, bound, generator=generator))
+                    layer.bias.copy_(torch.empty(layer.bias.shape, dtype=torch.float64).uniform_(-bound, bound, generator=generator))
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        """``pi(x)``: ``(N, d)`` -> ``(N, m)``, strictly inside the limits."""
+        if self.config.scale_inputs:
+            x = (x - self._x_centre) / self._x_half
+        return self._low + self._span * torch.sigmoid(self.net(x))
+
+    def train(self, loss: InverseLoss, points: torch.Tensor, epochs: int) -> float:
+        """``epochs`` full-batch Adam steps on ``loss(pi(points), points)``; the last loss value."""
+        value = float("nan")
+        for _ in range(epochs):
+            self.optimizer.zero_grad(set_to_none=True)
+            objective = loss(self.predict(points), points)
+            objective.backward()
+            self.optimizer.step()
+            value = float(objective.detach())
+        return value
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> StateDict:
+        state: StateDict = {f"net.{k}": v.detach().cpu().numpy().copy() for k, v in self.net.state_dict().items()}
+        for i, param in enumerate(self.net.parameters()):
+            slot = self.optimizer.state.get(param)
+            if slot:
+                state[f"adam.{i}.step"] = np.asarray(float(slot["step"]))
+                state[f"adam.{i}.exp_avg"] = slot["exp_avg"].detach().cpu().numpy().copy()
+                state[f"adam.{i}.exp_avg_sq"] = slot["exp_avg_sq"].detach().cpu().numpy().copy()
+        return state
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
+        weights = {k[4:]: torch.as_tensor(np.asarray(v), dtype=torch.float64, device=self.device)
+                   for k, v in state.items() if k.startswith("net.")}
+        self.net.load_state_dict(weights)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
+        for i, param in enumerate(self.net.parameters()):
+            if f"adam.{i}.step" in state:
+                self.optimizer.state[param] = {
+                    "step": torch.tensor(float(np.asarray(state[f"adam.{i}.step"]))),
+                    "exp_avg": torch.as_tensor(np.asarray(state[f"adam.{i}.exp_avg"]), dtype=torch.float64, device=self.device).clone(),
+                    "exp_avg_sq": torch.as_tensor(np.asarray(state[f"adam.{i}.exp_avg_sq"]), dtype=torch.float64, device=self.device).clone(),
+                }
