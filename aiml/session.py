@@ -92,8 +92,8 @@ def create(resolved: Resolved, out: Path) -> Session:
     return Session(store, resolved, plugins, ActiveLearner(plugins, cfg.method, cfg.run.device))
 
 
-def reopen(path: Path, writable: bool, budget: int | None = None) -> Session:
-    """Open a run file and restore the learner from its latest complete checkpoint."""
+def reopen(path: Path, writable: bool, budget: int | None = None, at: int | None = None) -> Session:
+    """Open a run file and restore the learner from its latest complete checkpoint (or the one ``at`` n rows)."""
     store = RunFile.open(path, writable=writable)
     try:
         raw = store.config
@@ -105,8 +105,10 @@ def reopen(path: Path, writable: bool, budget: int | None = None) -> Session:
         learner = ActiveLearner(plugins, resolved.config.method, resolved.config.run.device)
         rows = store.samples()
         checkpoints = store.checkpoints()
+        if at is not None and at not in checkpoints:
+            raise RunFileError(f"{str(path)!r} keeps no checkpoint at {at} points; it has {checkpoints}")
         if checkpoints:
-            states, extra = store.read_checkpoint(checkpoints[-1])
+            states, extra = store.read_checkpoint(at if at is not None else checkpoints[-1])
             learner.restore(states, extra, rows)
         pending = rows if len(rows["u"]) > learner.n_rows else None
         if writable:

@@ -44,6 +44,8 @@ _DTYPE = torch.float64
 _S2_FLOOR = 1e-30
 #: initial capacity of the growing data / Cholesky buffers (doubled when full).
 _INITIAL_CAPACITY = 64
+#: rows of L bordered on top of its committed contiguous block before that block is re-copied.
+_COMMIT_EVERY = 64
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -141,6 +143,8 @@ class _Group:
     floor: float  # lower clamp of a new Cholesky pivot L_nn^2
     U_scaled: torch.Tensor  # (cap, m): (u - centre) / l of the data
     L: torch.Tensor  # (cap, cap): lower Cholesky factor of G in its leading (n, n) block
+    committed: torch.Tensor | None = None  # contiguous copy of L[:n0, :n0] (fast triangular solves)
+    n0: int = 0  # size of ``committed``
     # filled by prepare():
     data: torch.Tensor | None = None  # (n, m) contiguous copy of U_scaled[:n]
     alpha: torch.Tensor | None = None  # (n, len(outputs)): G^-1 (X - m)
@@ -400,13 +404,39 @@ class KernelRidgeForward:
                 pivot2 = torch.full((), 1.0 + g.sigma2, dtype=_DTYPE, device=self._device)
             else:
                 k_new = gaussian_kernel(g.U_scaled[:n], us[None])  # (n, 1)
-                row = torch.linalg.solve_triangular(g.L[:n, :n], k_new, upper=False)
-                g.L[n, :n] = row[:, 0]
-                pivot2 = (1.0 + g.sigma2) - torch.dot(row[:, 0], row[:, 0])
+                row = self._forward_substitute(g, k_new)[:, 0]
+                g.L[n, :n] = row
+                pivot2 = (1.0 + g.sigma2) - torch.dot(row, row)
             g.L[n, n] = torch.sqrt(torch.clamp(pivot2, min=g.floor))
         self._n = n + 1
         if self._n % self._refactor_every == 0:
             self._refactor()
+        else:
+            for g in self._groups:
+                if self._n - g.n0 >= _COMMIT_EVERY:
+                    self._commit(g)
+
+    def _commit(self, g: _Group) -> None:
+        """Copy the leading ``(n, n)`` block of ``g.L`` into a contiguous tensor.
+
+        LAPACK solves need a contiguous factor; copying ``L[:n, :n]`` out of the capacity
+        buffer at every add would cost more than the solve, so the copy is refreshed only
+        every ``_COMMIT_EVERY`` rows (and after each refactorisation), at points fixed by n.
+        """
+        g.committed = g.L[: self._n, : self._n].contiguous()
+        g.n0 = self._n
+
+    def _forward_substitute(self, g: _Group, rhs: torch.Tensor) -> torch.Tensor:
+        """``L^-1 rhs`` ``(n, 1)`` by blocks: the committed ``(n0, n0)`` block, then the rows above it."""
+        n, n0 = self._n, g.n0
+        if n0 == 0 or g.committed is None:
+            return torch.linalg.solve_triangular(g.L[:n, :n].contiguous(), rhs, upper=False)
+        top = torch.linalg.solve_triangular(g.committed, rhs[:n0], upper=False)
+        if n == n0:
+            return top
+        rest = torch.addmm(rhs[n0:], g.L[n0:n, :n0], top, alpha=-1.0)
+        bottom = torch.linalg.solve_triangular(g.L[n0:n, n0:n].contiguous(), rest, upper=False)
+        return torch.cat([top, bottom])
 
     def _kernel_matrix(self, g: _Group) -> torch.Tensor:
         """The data's kernel matrix ``K`` ``(n, n)`` of group ``g``, with the exact diagonal 1."""
@@ -429,6 +459,7 @@ class KernelRidgeForward:
             if int(info) != 0 or bool((L.diagonal() ** 2 < g.floor).any()):
                 L = self._bordered_cholesky(G, g.floor)
             g.L[:n, :n] = L
+            self._commit(g)
 
     @staticmethod
     def _bordered_cholesky(G: torch.Tensor, floor: float) -> torch.Tensor:

@@ -87,6 +87,7 @@ class PlanarArm:
         x_units: ``"m"``.
         antagonistic_pairs: ``()``: the arm has no muscles, every input gets plain start noise.
         target_names: ``("grid137",)``, see :meth:`targets`.
+        k: number of links (= number of inputs ``m``).
         resolution: ``h`` (m), the sampling resolution of the true reachable set, see
             :meth:`distance_to_reachable`.
     """

@@ -1,0 +1,41 @@
+# aiml — set-up, tests, benchmarks. Every target installs what it needs into .venv first.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install quickstart test test-slow lint bench example results clean
+
+install: $(STAMP)
+
+# torch is pinned to the CPU build that lies on this machine's disk (a bare `torch` pulls GBs of CUDA).
+$(STAMP): pyproject.toml plugins/aiml-std/pyproject.toml examples/aiml-example-plugin/pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e '.[test]' -e plugins/aiml-std -e examples/aiml-example-plugin
+	touch $(STAMP)
+
+# The README's first command: install, explore the planar arm, evaluate the newest run.
+quickstart: install
+	$(BIN)/aiml explore --plant planar-arm --budget 150
+	$(BIN)/aiml evaluate --targets grid137
+
+# The README's second command: the default test suite (slow tests excluded).
+test: install
+	$(BIN)/python -m pytest -q tests examples/aiml-example-plugin/tests
+
+test-slow: install
+	$(BIN)/python -m pytest -q -m slow tests
+
+lint: install
+	$(BIN)/ruff check aiml plugins examples tests bench
+
+bench: install
+	$(BIN)/python bench/run.py --out bench/results.json
+
+results: install
+	$(BIN)/python bench/planar_results.py --out docs/results
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

@@ -1,0 +1,34 @@
+"""The example plugin's own tests: the conformance check, discovery, and a short run."""
+
+import numpy as np
+
+from aiml import registry
+from aiml.testing import check_plant
+from aiml_example.mixer import MixerPlant
+
+
+def test_mixer_passes_the_plant_conformance_check():
+    check_plant(MixerPlant)
+
+
+def test_mixer_is_found_through_its_entry_point():
+    assert registry.load("plant", "example-mixer") is MixerPlant
+    assert registry.resolve("plant", "example-mixer").distribution == "aiml-example-plugin"
+
+
+def test_short_exploration_learns_something(tmp_path):
+    from aiml.assemble import resolve
+    from aiml.evaluate import reach
+    from aiml.session import create, explore
+
+    resolved = resolve({"plant": {"name": "example-mixer"}, "run": {"budget": 40, "seed": 1},
+                        "method": {"n_noisy": 5, "integral_grid": 15, "explore_grid": 30}})
+    session = create(resolved, tmp_path / "mixer.h5")
+    try:
+        explore(session)
+        targets = np.array([[0.02, 0.0], [0.0, -0.02], [-0.03, 0.01]])
+        result = reach(session.plugins.plant, session.plugins.inverse, session.plugins.forward, targets,
+                       session.learner.beta)
+    finally:
+        session.close()
+    assert np.mean(result["error"]) < 0.01  # 1 cm on a 20 cm wide workspace after 40 points

@@ -1,0 +1,70 @@
+"""Config resolution: precedence, --set parsing, errors that name the field."""
+
+from __future__ import annotations
+
+import pytest
+
+from aiml.assemble import resolve
+from aiml.config import load_toml, parse_assignment, set_path
+from aiml.errors import UsageError
+
+
+def test_plant_defaults_fill_the_learner_sections():
+    cfg = resolve({"plant": {"name": "planar-arm"}}).config
+    assert cfg.forward["length_scale"] == 0.5  # planar-arm's default, not krr's 0.2
+    assert cfg.method.c == 0.02 and cfg.method.epochs == 30
+
+
+def test_file_and_set_override_plant_defaults(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('[forward]\nlength_scale = 0.3\n[method]\nc = 0.01\n')
+    raw = load_toml(f)
+    path, value = parse_assignment("method.c=0.005")
+    set_path(raw, path, value)
+    cfg = resolve(raw).config
+    assert cfg.forward["length_scale"] == 0.3 and cfg.method.c == 0.005
+
+
+def test_parse_assignment_types():
+    assert parse_assignment("method.beta=[1, 2]") == (["method", "beta"], [1, 2])
+    assert parse_assignment("explorer.name=random-box") == (["explorer", "name"], "random-box")
+    assert parse_assignment("method.use_bound=false") == (["method", "use_bound"], False)
+    with pytest.raises(UsageError, match="section.key=value"):
+        parse_assignment("c=1")
+    with pytest.raises(UsageError, match="unknown section 'robot'"):
+        parse_assignment("robot.x=1")
+
+
+@pytest.mark.parametrize(
+    ("raw", "message"),
+    [
+        ({"method": {"c": -1}}, r"method\.c: .*greater than 0"),
+        ({"run": {"budget": 0}}, r"run\.budget: .*greater than or equal to 1"),
+        ({"forward": {"length_scal": 1}}, r"forward\.length_scal: Extra inputs"),
+        ({"method": {"integral_grid": 1}}, r"method\.integral_grid"),
+        ({"run": {"device": "tpu"}}, r"run\.device"),
+    ],
+)
+def test_bad_values_name_the_field(raw, message):
+    with pytest.raises(UsageError, match=message):
+        resolve(raw)
+
+
+def test_malformed_toml_names_the_file(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[method\nc = 1")
+    with pytest.raises(UsageError, match="not valid TOML"):
+        load_toml(f)
+
+
+def test_unknown_section_in_file(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("[robot]\nx = 1\n")
+    with pytest.raises(UsageError, match="unknown section"):
+        load_toml(f)
+
+
+def test_resolved_config_round_trips():
+    resolved = resolve({"plant": {"name": "planar-arm"}, "method": {"beta": [1.0, 2.0]}})
+    again = resolve(resolved.as_dict(), apply_plant_defaults=False)
+    assert again.as_dict() == resolved.as_dict()
