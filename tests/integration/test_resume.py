@@ -1,0 +1,117 @@
+"""Crash safety and resume: N + resume to 2N equals 2N bit for bit, also after kill -9."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+
+from aiml.session import create, explore, reopen
+from aiml.store.runfile import RunFile
+
+COLUMNS = ("u", "x", "target", "settled", "in_data", "phase")
+
+
+def _run(resolved_raw, path, budget):
+    from aiml.assemble import resolve
+
+    raw = {**resolved_raw, "run": {**resolved_raw["run"], "budget": budget}}
+    session = create(resolve(raw), path)
+    try:
+        explore(session)
+    finally:
+        session.close()
+
+
+def _rows(path):
+    with RunFile.open(path) as run:
+        return run.samples(), run.metrics()
+
+
+def _assert_same_rows(a, b, n):
+    for column in COLUMNS:
+        assert np.array_equal(a[column][:n], b[column][:n], equal_nan=True), column
+
+
+def test_n_then_resume_to_2n_equals_2n(tmp_path, fast_raw):
+    _run(fast_raw, tmp_path / "full.h5", 16)
+    _run(fast_raw, tmp_path / "half.h5", 8)
+    session = reopen(tmp_path / "half.h5", writable=True, budget=16)
+    try:
+        assert session.learner.n_rows == 8
+        explore(session)
+    finally:
+        session.close()
+    full, full_metrics = _rows(tmp_path / "full.h5")
+    half, half_metrics = _rows(tmp_path / "half.h5")
+    assert len(full["u"]) == len(half["u"]) == 16
+    _assert_same_rows(full, half, 16)
+    assert np.array_equal(full_metrics["train_loss"], half_metrics["train_loss"])
+    with h5py.File(tmp_path / "half.h5") as f:
+        assert f.attrs["status"] == "complete"
+
+
+def test_same_seed_same_run_other_seed_other_run(tmp_path, fast_raw):
+    _run(fast_raw, tmp_path / "a.h5", 10)
+    _run(fast_raw, tmp_path / "b.h5", 10)
+    other = {**fast_raw, "run": {**fast_raw["run"], "seed": 99}}
+    _run(other, tmp_path / "c.h5", 10)
+    a, b, c = (_rows(tmp_path / f"{k}.h5")[0] for k in "abc")
+    _assert_same_rows(a, b, 10)
+    assert not np.array_equal(a["u"][1:], c["u"][1:])
+
+
+def test_rows_after_the_last_checkpoint_are_replayed_not_remeasured(tmp_path, fast_raw):
+    fast_raw["run"]["snapshot_every"] = 4  # keeps the checkpoint at 8
+    _run(fast_raw, tmp_path / "full.h5", 12)
+    _run(fast_raw, tmp_path / "cut.h5", 12)
+    with RunFile.open(tmp_path / "cut.h5", writable=True) as run:  # as if killed during training at row 9
+        for n in run.checkpoints():
+            if n > 8:
+                del run.h5["checkpoints"][f"{n:08d}"]
+        run.h5["checkpoints"].create_group(".tmp-00000009")  # a torn checkpoint
+        run.h5.flush()
+    session = reopen(tmp_path / "cut.h5", writable=True)
+    try:
+        assert session.learner.n_rows == 8 and session.pending_rows is not None
+        result = explore(session)
+    finally:
+        session.close()
+    assert result.mismatches == 0
+    _assert_same_rows(_rows(tmp_path / "full.h5")[0], _rows(tmp_path / "cut.h5")[0], 12)
+
+
+def test_kill_9_loses_at_most_the_point_in_flight(tmp_path):
+    """SIGKILL a real `aiml explore` at several moments; each file stays readable and resumes to the same data."""
+    sets = ["--set", "method.n_noisy=5", "--set", "method.integral_grid=15", "--set", "method.explore_grid=40",
+            "--set", "method.epochs=20"]
+    base = [sys.executable, "-m", "aiml.cli.main"]
+    reference = tmp_path / "reference.h5"
+    subprocess.run([*base, "explore", "--budget", "30", "--seed", "5", "-q", "--out", str(reference), *sets],
+                   check=True, capture_output=True)
+    ref_rows, _ = _rows(reference)
+    rng = np.random.default_rng(0)
+    for trial in range(3):
+        path = tmp_path / f"killed{trial}.h5"
+        proc = subprocess.Popen([*base, "explore", "--budget", "30", "--seed", "5", "-q", "--out", str(path), *sets],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.time() + 60
+        while time.time() < deadline and not path.exists():
+            time.sleep(0.05)
+        time.sleep(float(rng.uniform(0.2, 2.5)))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        with RunFile.open(path) as run:  # readable after the kill
+            committed = run.n_rows
+            checkpoint = max(run.checkpoints(), default=0)
+        assert committed - checkpoint <= 1, "more than the point in flight is uncheckpointed"
+        resumed = subprocess.run([*base, "resume", str(path), "-q"], capture_output=True, text=True)
+        assert resumed.returncode == 0, resumed.stderr
+        rows, _ = _rows(path)
+        assert len(rows["u"]) == 30
+        _assert_same_rows(ref_rows, rows, 30)
