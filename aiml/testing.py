@@ -60,7 +60,7 @@ def check_plant(cls: type, config: Any = None, deterministic: bool = True, n_ran
         for bad in (plant.limits.high_array + 0.5, np.full(m, np.nan), np.zeros(m + 1)):
             try:
                 plant.apply(bad)
-            except Exception:  # noqa: BLE001 - any clear refusal is fine
+            except Exception:
                 continue
             raise AssertionError(f"apply accepted the inadmissible command {bad}")
         defaults = type(plant).method_defaults(plant.config if hasattr(plant, "config") else _config(cls, config))

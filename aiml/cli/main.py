@@ -33,7 +33,7 @@ app.add_typer(config_app, name="config")
 STATE = {"debug": False}
 
 
-def _stderr_console():  # noqa: ANN202 - rich imported lazily
+def _stderr_console():
     from rich.console import Console
 
     return Console(stderr=True)

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 import torch
-from aiml_std.forward.krr import KernelRidgeForward, gaussian_kernel, row_quadratic_form
 from pydantic import ValidationError
 from scipy.spatial.distance import cdist
 
 from aiml.errors import UsageError
 from aiml.protocols import ForwardModel, PluginContext, Problem
 from aiml.types import Box
+from aiml_std.forward.krr import KernelRidgeForward, gaussian_kernel, kernel_query, row_quadratic_form
 
 Config = KernelRidgeForward.Config
 
@@ -240,6 +240,14 @@ def test_gradcheck_custom_functions():
     M = torch.rand(7, 7, dtype=torch.float64, generator=gen)
     B = (M + M.T).requires_grad_()
     assert torch.autograd.gradcheck(row_quadratic_form, (K, B))
+    # the fused query: kernel, prediction and quadratic form, w.r.t. every input
+    alpha = torch.rand(7, 2, dtype=torch.float64, generator=gen).requires_grad_()
+    mean = torch.rand(2, dtype=torch.float64, generator=gen).requires_grad_()
+    assert torch.autograd.gradcheck(kernel_query, (a, b, alpha, mean, B))
+    pred, q = kernel_query(a, b, alpha, mean, B)
+    Kab = gaussian_kernel(a, b)
+    torch.testing.assert_close(pred, Kab @ alpha + mean, rtol=0, atol=1e-14)
+    torch.testing.assert_close(q, row_quadratic_form(Kab, B), rtol=0, atol=1e-13)
     # and the kernel agrees with a direct evaluation
     ref = torch.exp(-0.5 * ((a[:, None, :] - b[None, :, :]) ** 2).sum(-1))
     torch.testing.assert_close(gaussian_kernel(a, b), ref, rtol=0, atol=1e-14)

@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from aiml_std.plants.planar_arm import PlanarArm
 from pydantic import ValidationError
 
 from aiml.config import MethodConfig
 from aiml.errors import UsageError
 from aiml.protocols import HasTargets, KnowsTrueReachableSet, Plant, PluginContext
+from aiml_std.plants.planar_arm import PlanarArm
 
 
 def make(**options: object) -> PlanarArm:

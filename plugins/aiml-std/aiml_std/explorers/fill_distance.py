@@ -21,6 +21,16 @@ def _choose(ctx: ExplorationContext, candidates: np.ndarray, require_reachable: 
     return ctx.argmax_fill_distance(candidates, require_reachable=require_reachable)
 
 
+def trust_region_target(ctx: ExplorationContext) -> np.ndarray:
+    """(5.83), relaxing first the history constraint, then the trust region, if nothing qualifies."""
+    trust, history = ctx.in_trust_region(), ctx.history_allows()
+    for candidates in (trust & history, trust, history, np.ones(len(ctx.grid), bool)):
+        best = _choose(ctx, candidates)
+        if best is not None:
+            return ctx.grid[best].copy()
+    raise RuntimeError("the exploration grid is empty")
+
+
 class FillDistanceTrustRegion(StatelessExplorer):
     """(5.83): argmax of the fill-distance bound over grid points near the data.
 
@@ -30,12 +40,7 @@ class FillDistanceTrustRegion(StatelessExplorer):
     """
 
     def propose(self, ctx: ExplorationContext) -> np.ndarray:
-        trust, history = ctx.in_trust_region(), ctx.history_allows()
-        for candidates in (trust & history, trust, history):
-            best = _choose(ctx, candidates)
-            if best is not None:
-                return ctx.grid[best].copy()
-        return ctx.grid[_choose(ctx, np.ones(len(ctx.grid), bool))].copy()
+        return trust_region_target(ctx)
 
 
 class FillDistanceInXc(StatelessExplorer):
@@ -50,7 +55,7 @@ class FillDistanceInXc(StatelessExplorer):
         best = _choose(ctx, ctx.reachable_grid() & history, require_reachable=True)
         if best is not None:
             return ctx.grid[best].copy()
-        return FillDistanceTrustRegion(self.config, None).propose(ctx)  # type: ignore[arg-type]
+        return trust_region_target(ctx)
 
 
 class FillDistanceInTrueX(StatelessExplorer):

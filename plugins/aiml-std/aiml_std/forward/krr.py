@@ -15,7 +15,8 @@ Numerics (thesis 5.5.1, ``calibration.md``): ``sigma = 1e-3`` makes ``G`` ill-co
 algebra is float64. ``G`` is held as a Cholesky factor ``L`` that grows by one bordered row
 per added point (O(n^2)), refactored from the data every ``refactor_every`` points. The
 state is a deterministic function of the sequence of added points: ``fit`` replays ``add``
-row by row and ``load_state_dict`` replays ``fit``, so a reloaded model is bit-identical.
+row by row and ``load_state_dict`` replays ``fit``, so a reloaded model is bit-identical
+(on the same device, library build and torch thread count: BLAS results may depend on them).
 
 Query cost is dominated by one ``(N, n) x (n, n)`` product per call: ``prepare`` folds both
 quadratic forms of (4.20) into ``B = G^-1 + sigma^2 G^-2``, and two hand-written autograd
@@ -37,7 +38,7 @@ from aiml.errors import UsageError
 from aiml.protocols import PluginContext, StateDict
 from aiml.types import FloatArray
 
-__all__ = ["KernelRidgeForward", "gaussian_kernel", "row_quadratic_form"]
+__all__ = ["KernelRidgeForward", "gaussian_kernel", "kernel_query", "row_quadratic_form"]
 
 _DTYPE = torch.float64
 #: floor of ``s^2`` before the square root: keeps ``d s / d s^2 = 1 / (2 s)`` finite (s >= 1e-15).
@@ -57,21 +58,39 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 # ---------------------------------------------------------------------------------------------
 
 
+def _kernel_values(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``exp(-1/2 ||a_i - b_j||^2)`` ``(N, n)`` for pre-scaled inputs, without autograd.
+
+    The exponent ``a.b - ||a||^2/2 - ||b||^2/2`` comes out of one GEMM of the augmented
+    matrices ``[a, -||a||^2/2, -1/2]`` and ``[b, 1, ||b||^2]`` (the expansion of the squared
+    distance), is clamped at 0 (rounding) and exponentiated in place: one ``(N, n)`` buffer.
+    """
+    ones_a = torch.full((a.shape[0], 1), -0.5, dtype=a.dtype, device=a.device)
+    ones_b = torch.ones((b.shape[0], 1), dtype=b.dtype, device=b.device)
+    a_aug = torch.cat([a, -0.5 * (a * a).sum(1, keepdim=True), ones_a], dim=1)
+    b_aug = torch.cat([b, ones_b, (b * b).sum(1, keepdim=True)], dim=1)
+    return (a_aug @ b_aug.T).clamp_(max=0.0).exp_()
+
+
+def _kernel_input_grads(
+    W: torch.Tensor, a: torch.Tensor, b: torch.Tensor, need_a: bool, need_b: bool
+) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """Gradients wrt ``a`` and ``b`` given ``W = dL/dK * K``: ``dK_ij/da_i = -K_ij (a_i - b_j)``."""
+    grad_a = torch.addmm(-a * W.sum(1, keepdim=True), W, b) if need_a else None  # W b - a rowsum(W)
+    grad_b = torch.addmm(-b * W.sum(0)[:, None], W.T, a) if need_b else None  # W^T a - b colsum(W)
+    return grad_a, grad_b
+
+
 class _GaussianKernel(torch.autograd.Function):
     """``K_ij = exp(-1/2 ||a_i - b_j||^2)`` for pre-scaled inputs ``a`` ``(N, m)``, ``b`` ``(n, m)``.
 
-    Squared distances use the expansion ``||a||^2 + ||b||^2 - 2 a.b`` (one small matmul),
-    clamped at 0. The backward is written by hand, ``dK_ij/da_i = -K_ij (a_i - b_j)``, so it
-    needs one elementwise product, a row sum and one ``(N, n) x (n, m)`` product instead of an
-    autograd graph of four ``(N, n)`` intermediates.
+    The backward is written by hand, so it needs one elementwise product, a row sum and one
+    ``(N, n) x (n, m)`` product instead of an autograd graph over ``(N, n)`` intermediates.
     """
 
     @staticmethod
     def forward(ctx: Any, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-        a2 = (a * a).sum(1, keepdim=True)
-        b2 = (b * b).sum(1)
-        K = torch.addmm(a2 + b2, a, b.T, beta=1.0, alpha=-2.0)
-        K.clamp_(min=0.0).mul_(-0.5).exp_()
+        K = _kernel_values(a, b)
         ctx.save_for_backward(a, b, K)
         return K
 
@@ -79,13 +98,7 @@ class _GaussianKernel(torch.autograd.Function):
     @torch.autograd.function.once_differentiable
     def backward(ctx: Any, grad_K: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         a, b, K = ctx.saved_tensors
-        W = grad_K * K
-        grad_a = grad_b = None
-        if ctx.needs_input_grad[0]:
-            grad_a = torch.addmm(-a * W.sum(1, keepdim=True), W, b)  # W b - a rowsum(W)
-        if ctx.needs_input_grad[1]:
-            grad_b = torch.addmm(-b * W.sum(0)[:, None], W.T, a)  # W^T a - b colsum(W)
-        return grad_a, grad_b
+        return _kernel_input_grads(grad_K * K, a, b, ctx.needs_input_grad[0], ctx.needs_input_grad[1])
 
 
 class _RowQuadraticForm(torch.autograd.Function):
@@ -113,6 +126,44 @@ class _RowQuadraticForm(torch.autograd.Function):
         return grad_K, grad_B
 
 
+class _KernelQuery(torch.autograd.Function):
+    """The fused hot path: ``K = k(a, b)``, ``pred = K alpha + mean`` (4.18), ``q = rowsum((K B) * K)``.
+
+    Same maths as :func:`gaussian_kernel`, a matmul and :func:`row_quadratic_form`, but the
+    backward builds ``dL/dK = 2 g_q * (K B) + g_pred alpha^T``, multiplies it by ``K`` and
+    reduces it to ``dL/da`` in a single ``(N, n)`` buffer: besides the forward's one
+    ``(N, n) x (n, n)`` GEMM, a forward+backward touches ``(N, n)`` memory only a few times.
+    ``B`` must be symmetric.
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any, a: torch.Tensor, b: torch.Tensor, alpha: torch.Tensor, mean: torch.Tensor, B: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        K = _kernel_values(a, b)
+        KB = K @ B
+        pred = torch.addmm(mean, K, alpha)
+        q = torch.linalg.vecdot(KB, K, dim=1)
+        ctx.save_for_backward(a, b, alpha, K, KB)
+        return pred, q
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, grad_pred: torch.Tensor, grad_q: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        a, b, alpha, K, KB = ctx.saved_tensors
+        need_a, need_b, need_alpha, need_mean, need_B = ctx.needs_input_grad
+        grad_alpha = K.T @ grad_pred if need_alpha else None
+        grad_mean = grad_pred.sum(0) if need_mean else None
+        grad_B = (K * grad_q[:, None]).T @ K if need_B else None
+        grad_a = grad_b = None
+        if need_a or need_b:
+            W = KB * (2.0 * grad_q)[:, None]  # dL/dK from q ...
+            W.addmm_(grad_pred, alpha.T)  # ... plus from pred
+            W.mul_(K)
+            grad_a, grad_b = _kernel_input_grads(W, a, b, need_a, need_b)
+        return grad_a, grad_b, grad_alpha, grad_mean, grad_B
+
+
 def gaussian_kernel(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Gaussian kernel matrix ``(N, n)`` of inputs already divided by the length-scales (4.1)."""
     return _GaussianKernel.apply(a, b)
@@ -121,6 +172,13 @@ def gaussian_kernel(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def row_quadratic_form(K: torch.Tensor, B: torch.Tensor) -> torch.Tensor:
     """``rowsum((K B) * K)`` ``(N,)`` for symmetric ``B``, with a backward that reuses ``K B``."""
     return _RowQuadraticForm.apply(K, B)
+
+
+def kernel_query(
+    a: torch.Tensor, b: torch.Tensor, alpha: torch.Tensor, mean: torch.Tensor, B: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(K alpha + mean, rowsum((K B) * K))`` with ``K = gaussian_kernel(a, b)``, fused (see ``_KernelQuery``)."""
+    return _KernelQuery.apply(a, b, alpha, mean, B)
 
 
 def _safe_sqrt(s2: torch.Tensor) -> torch.Tensor:
@@ -149,6 +207,7 @@ class _Group:
     data: torch.Tensor | None = None  # (n, m) contiguous copy of U_scaled[:n]
     alpha: torch.Tensor | None = None  # (n, len(outputs)): G^-1 (X - m)
     B: torch.Tensor | None = None  # (n, n): G^-1 + sigma^2 G^-2 ("rkhs") or G^-1 ("gp")
+    mean: torch.Tensor | None = None  # (len(outputs),): the mean prior of these outputs
 
 
 class KernelRidgeForward:
@@ -168,14 +227,14 @@ class KernelRidgeForward:
         length_scale: PositiveFloat | list[PositiveFloat] | list[list[PositiveFloat]] = Field(
             0.2,
             description=(
-                "Gaussian kernel length-scale l > 0 in units of u (u in [0, 1]): one value for all inputs, "
+                "Gaussian kernel length-scale l > 0 in units of u (commands in [0, 1]): one value for all inputs, "
                 "m values (one per input dimension), or d lists of m values (one list per output dimension)"
             ),
         )
         sigma: NonNegativeFloat | list[NonNegativeFloat] = Field(
             1e-3,
             description=(
-                "regulariser sigma >= 0 of G = K + sigma^2 I (4.12), in x units per unit RKHS norm; "
+                "regulariser sigma >= 0 of G = K + sigma^2 I (4.12), dimensionless like the kernel matrix; "
                 "one value or d values (one per output)"
             ),
         )
@@ -495,12 +554,13 @@ class KernelRidgeForward:
         n = self._n
         for g in self._groups:
             if n == 0:
-                g.data = g.alpha = g.B = None
+                g.data = g.alpha = g.B = g.mean = None
                 continue
             L = g.L[:n, :n].contiguous()
             g.data = g.U_scaled[:n].clone()
             resid = self._X[:n, g.outputs] - self._mean[g.outputs]
             g.alpha = torch.cholesky_solve(resid, L, upper=False)
+            g.mean = self._mean[g.outputs].contiguous()
             Ginv = torch.cholesky_inverse(L, upper=False)
             B = Ginv if (self._gp or g.sigma2 == 0.0) else torch.addmm(Ginv, Ginv, Ginv, alpha=g.sigma2)
             g.B = 0.5 * (B + B.T)
@@ -530,13 +590,14 @@ class KernelRidgeForward:
         preds: list[torch.Tensor] = []
         scales: list[torch.Tensor] = []
         for g in self._groups:
-            assert g.data is not None and g.alpha is not None and g.B is not None
-            K = gaussian_kernel((u - self._centre) / g.length_scale, g.data)
-            if want_pred:
-                preds.append(torch.addmm(self._mean[g.outputs], K, g.alpha))
+            assert g.data is not None and g.alpha is not None and g.B is not None and g.mean is not None
+            a = (u - self._centre) / g.length_scale
             if want_s:
-                q = row_quadratic_form(K, g.B)
+                pred, q = kernel_query(a, g.data, g.alpha, g.mean, g.B)
+                preds.append(pred)
                 scales.append(_safe_sqrt(1.0 - q)[:, None].expand(N, len(g.outputs)))
+            else:  # no (N, n) x (n, n) product needed
+                preds.append(torch.addmm(g.mean, gaussian_kernel(a, g.data), g.alpha))
         return (self._assemble(preds) if want_pred else None, self._assemble(scales) if want_s else None)
 
     def _assemble(self, parts: list[torch.Tensor]) -> torch.Tensor:

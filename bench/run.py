@@ -1,0 +1,108 @@
+"""`make bench`: learner time per iteration and end-to-end run time, written to bench/results.json.
+
+    python bench/run.py --out bench/results.json [--max-n 1200]
+
+1. End-to-end: a 300-point planar-arm run with default settings (wall time, file size).
+2. Learner time per iteration (forward update + X_c estimate + 30 epochs of training +
+   exploration on the 100x100 grid), read from the ``learner_s`` metric of a real
+   planar-arm run with the thesis's settings, as the median over the 21 iterations
+   around n = 100, 300, 600, 1200; and a breakdown of one iteration at the largest n.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def run(budget: int, path: Path, seed: int = 0) -> float:
+    from aiml.assemble import resolve
+    from aiml.session import create, explore
+
+    session = create(resolve({"plant": {"name": "planar-arm"}, "run": {"budget": budget, "seed": seed}}), path)
+    start = time.perf_counter()
+    try:
+        explore(session)
+    finally:
+        session.close()
+    return time.perf_counter() - start
+
+
+def breakdown(path: Path) -> dict[str, float]:
+    """Time the parts of one more iteration on the final state of a run."""
+    import torch
+
+    from aiml.estimate import as_tensor
+    from aiml.objective import InverseObjective, training_points
+    from aiml.session import reopen
+
+    session = reopen(path, writable=False)
+    try:
+        learner, plugins = session.learner, session.plugins
+        t0 = time.perf_counter()
+        proposal = learner.propose()
+        t1 = time.perf_counter()
+        outcome = plugins.plant.apply(proposal.u)
+        t2 = time.perf_counter()
+        plugins.forward.add(proposal.u, outcome.x)
+        plugins.forward.prepare()
+        t3 = time.perf_counter()
+        reachable = learner.estimate_reachable(learner.integral_grid)
+        t4 = time.perf_counter()
+        points = training_points(learner.integral_grid, reachable, np.asarray(learner.data_x), True)
+        objective = InverseObjective(plugins.forward, learner.beta, learner.method.eta, learner.d)
+        plugins.inverse.train(objective, as_tensor(points), learner.method.epochs)
+        t5 = time.perf_counter()
+        return {"n": plugins.forward.n, "training_points": len(points), "explore_s": t1 - t0, "plant_s": t2 - t1,
+                "forward_update_s": t3 - t2, "reachable_estimate_s": t4 - t3, "training_s": t5 - t4,
+                "total_learner_s": (t1 - t0) + (t5 - t2), "torch_threads": torch.get_num_threads()}
+    finally:
+        session.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("bench/results.json"))
+    parser.add_argument("--max-n", type=int, default=1200)
+    args = parser.parse_args()
+    results: dict = json.loads(args.out.read_text()) if args.out.exists() else {}
+    results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
+                          "processor": platform.processor() or platform.machine()}
+    with tempfile.TemporaryDirectory() as tmp:
+        e2e = Path(tmp) / "e2e.h5"
+        seconds = run(300, e2e)
+        results["planar_arm_300_points"] = {"wall_s": seconds, "file_mb": e2e.stat().st_size / 1e6}
+        print(f"300-point planar-arm run: {seconds:.1f} s")
+        long = Path(tmp) / "long.h5"
+        seconds = run(args.max_n, long)
+        from aiml.store.runfile import RunFile
+
+        with RunFile.open(long) as f:
+            metrics = f.metrics()
+        per_n = {}
+        for n in (100, 300, 600, 1200):
+            if n > args.max_n:
+                continue
+            window = metrics["learner_s"][max(0, n - 11): n + 10]
+            per_n[str(n)] = {"median_s": float(np.median(window)), "max_s": float(np.max(window)),
+                             "training_points": int(np.median(metrics["n_xc"][max(0, n - 11): n + 10]) + n)}
+            print(f"n={n}: learner {per_n[str(n)]['median_s']:.3f} s per iteration (median of 21)")
+        results["learner_per_iteration"] = {
+            "settings": "thesis: 30 epochs, 30x30 integral grid, 100x100 exploration grid; planar-arm, seed 0",
+            "by_n": per_n, "run_wall_s": seconds, "target_s_at_1200": 1.0}
+        results["breakdown_at_max_n"] = breakdown(long)
+        print(json.dumps(results["breakdown_at_max_n"], indent=1))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2, sort_keys=True))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

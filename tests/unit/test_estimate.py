@@ -1,0 +1,93 @@
+"""The shared maths: exact branch-and-bound argmax, reachable grid, distances, start noise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aiml.estimate import ExplorationContext, error_estimate, min_distance, residual
+from aiml.loop import antagonistic_noise
+from aiml.protocols import PluginContext, Problem
+from aiml.types import Box
+from aiml_std.forward.krr import KernelRidgeForward
+from aiml_std.inverse.mlp import MLPInverse
+
+PROBLEM = Problem(limits=Box.unit(3), bounding_box=Box((-1.0, -1.0), (1.0, 1.0)))
+
+
+@pytest.fixture(scope="module")
+def models():
+    rng = np.random.default_rng(0)
+    ctx = PluginContext(rng=rng, problem=PROBLEM)
+    forward = KernelRidgeForward(KernelRidgeForward.Config(length_scale=0.4, mean_prior=[0.0, 0.0]), ctx)
+    U = rng.random((25, 3))
+    X = np.stack([U[:, 0] - U[:, 1], U[:, 2] - 0.5 + 0.3 * U[:, 0] * U[:, 1]], axis=1)
+    forward.fit(U, X)
+    inverse = MLPInverse(MLPInverse.Config(width=16), ctx)
+    return forward, inverse, X
+
+
+def _ctx(models, grid_n=30, **kw):
+    forward, inverse, X = models
+    args = dict(grid=PROBLEM.bounding_box.grid(grid_n), data_x=X, past_targets=X[:5], inverse=inverse,
+                forward=forward, beta=np.array([2.0, 1.0]), c=0.5, trust_radius=0.3, target_separation=0.1,
+                target_memory=3, rng=np.random.default_rng(0), bounding_box=PROBLEM.bounding_box)
+    args.update(kw)
+    return ExplorationContext(**args)
+
+
+def test_branch_and_bound_argmax_equals_brute_force(models):
+    ctx = _ctx(models)
+    eps = error_estimate(ctx.grid, ctx.inverse, ctx.forward, ctx.beta).eps
+    value = min_distance(ctx.grid, ctx.data_x) - eps
+    for mask in (np.ones(len(ctx.grid), bool), ctx.in_trust_region() & ctx.history_allows()):
+        best = ctx.argmax_fill_distance(mask)
+        assert value[best] == pytest.approx(np.max(np.where(mask, value, -np.inf)), abs=1e-12)
+
+
+def test_argmax_restricted_to_xc(models):
+    ctx = _ctx(models, c=1.0)
+    eps = error_estimate(ctx.grid, ctx.inverse, ctx.forward, ctx.beta).eps
+    inside = eps < ctx.c
+    assert inside.any() and not inside.all()
+    value = np.where(inside, min_distance(ctx.grid, ctx.data_x) - eps, -np.inf)
+    best = ctx.argmax_fill_distance(np.ones(len(ctx.grid), bool), require_reachable=True)
+    assert inside[best] and value[best] == pytest.approx(value.max(), abs=1e-12)
+    assert np.array_equal(ctx.reachable_grid(), inside)
+
+
+def test_error_estimate_parts(models):
+    forward, inverse, _ = models
+    x = PROBLEM.bounding_box.grid(7)
+    est = error_estimate(x, inverse, forward, [2.0, 1.0])
+    assert np.allclose(est.residual, residual(x, inverse, forward))
+    import torch
+
+    with torch.no_grad():
+        s = forward.error_scale(torch.as_tensor(est.u)).numpy()
+    assert np.allclose(est.bound, np.sqrt(4 * s[:, 0] ** 2 + s[:, 1] ** 2))
+    assert np.allclose(est.eps, est.residual + est.bound)
+
+
+def test_history_constraint_uses_only_the_last_n_targets(models):
+    ctx = _ctx(models, target_memory=2)
+    allowed = ctx.history_allows(ctx.past_targets)
+    assert list(allowed) == [True, True, True, False, False]
+
+
+def test_min_distance_matches_brute_force():
+    rng = np.random.default_rng(1)
+    p, r = rng.random((200, 2)), rng.random((50, 2))
+    brute = np.min(np.linalg.norm(p[:, None] - r[None], axis=-1), axis=1)
+    assert np.allclose(min_distance(p, r), brute)
+    assert np.all(np.isinf(min_distance(p, r[:0])))
+
+
+def test_antagonistic_noise_is_common_plus_opposite():
+    rng = np.random.default_rng(2)
+    samples = np.stack([antagonistic_noise(rng, 5, [(0, 1), (2, 3)], 1 / 15, 1 / 30) for _ in range(20000)])
+    common, opposite = (samples[:, 0] + samples[:, 1]) / 2, (samples[:, 0] - samples[:, 1]) / 2
+    assert np.std(common) == pytest.approx(1 / 15, rel=0.03)
+    assert np.std(opposite) == pytest.approx(1 / 30, rel=0.03)
+    assert abs(np.corrcoef(common, opposite)[0, 1]) < 0.03
+    assert np.std(samples[:, 4]) == pytest.approx(1 / 15, rel=0.03)  # unpaired input
