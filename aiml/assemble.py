@@ -95,7 +95,7 @@ def seed_streams(seed: int) -> dict[str, tuple[np.random.Generator, int]]:
     children = np.random.SeedSequence(seed).spawn(len(SEED_STREAMS))
     return {
         name: (np.random.Generator(np.random.PCG64(child)), int(child.generate_state(1, np.uint32)[0]))
-        for name, child in zip(SEED_STREAMS, children)
+        for name, child in zip(SEED_STREAMS, children, strict=True)
     }
 
 
@@ -132,7 +132,9 @@ def build(resolved: Resolved, plant: Any = None) -> Plugins:
     box = cfg.method.bounding_box
     bounding_box = Box(tuple(box.low), tuple(box.high)) if box is not None else plant.bounding_box
     if bounding_box.dim != plant.bounding_box.dim:
-        raise UsageError(f"method.bounding_box has {bounding_box.dim} dimensions, the plant's outcome {plant.bounding_box.dim}")
+        raise UsageError(
+            f"method.bounding_box has {bounding_box.dim} dimensions, the plant's outcome {plant.bounding_box.dim}"
+        )
     problem = Problem(limits=plant.limits, bounding_box=bounding_box, x_units=getattr(plant, "x_units", "m"))
     built = {
         role: resolved.classes[role](resolved.plugin_configs[role], context(role, problem))

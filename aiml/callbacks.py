@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 from aiml.loop import PointReport
@@ -25,11 +26,13 @@ class RichProgress:
         self.progress = progress
         self.units = x_units
         self.task = progress.add_task("exploring", total=total, completed=completed, status="")
+        self.started, self.first = time.perf_counter(), completed
 
     def on_point(self, report: PointReport) -> None:
         p, u = report.proposal, report.update
         error = float("nan") if p.phase == 0 else float(((report.outcome.x - p.target) ** 2).sum() ** 0.5)
+        rate = (report.n_rows - self.first) / max(time.perf_counter() - self.started, 1e-9)
         status = (f"n={u.n} |X_c|={u.n_xc} eps(x*)={_fmt(p.target_estimate, self.units)} "
-                  f"err={_fmt(error, self.units)} learner={p.seconds + u.seconds:.2f}s"
+                  f"err={_fmt(error, self.units)} learner={p.seconds + u.seconds:.2f}s {rate:.1f} it/s"
                   + (" (replayed)" if report.replayed else ""))
         self.progress.update(self.task, completed=report.n_rows, status=status)

@@ -76,7 +76,9 @@ class MethodConfig(StrictModel):
     eta: float = Field(1e-5, ge=0, description="weight of the command regulariser l(u) = ||u||^2 in (5.81)")
     epochs: int = Field(30, ge=0, le=100_000, description="inverse-model training steps after each new point")
     n_noisy: int = Field(22, ge=1, description="bootstrap points (u0 first, then pi + antagonistic noise)")
-    noise_common: float = Field(1 / 15, ge=0, le=1, description="sigma_1: noise common to an antagonistic pair (u units)")
+    noise_common: float = Field(
+        1 / 15, ge=0, le=1, description="sigma_1: noise common to an antagonistic pair (u units)"
+    )
     noise_opposite: float = Field(1 / 30, ge=0, le=1, description="sigma_2: noise opposite within a pair (u units)")
     integral_grid: int = Field(30, ge=2, le=2000, description="points per x dimension of the training grid (5.80)")
     explore_grid: int = Field(100, ge=2, le=5000, description="points per x dimension of the exploration grid")
@@ -117,7 +119,9 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise UsageError(f"config file {str(p)!r} is not valid TOML: {exc}") from exc
     unknown = set(data) - set(SECTIONS)
     if unknown:
-        raise UsageError(f"config file {str(p)!r}: unknown section(s) {sorted(unknown)}; allowed: {', '.join(SECTIONS)}")
+        raise UsageError(
+            f"config file {str(p)!r}: unknown section(s) {sorted(unknown)}; allowed: {', '.join(SECTIONS)}"
+        )
     return data
 
 

@@ -28,18 +28,25 @@ def load_targets(spec: str, plant: Any, d: int) -> tuple[str, np.ndarray]:
         allowed = ", ".join(names) or "(the plant names none)"
         raise UsageError(f"--targets {spec!r} is neither a target set of this plant ({allowed}) nor a file")
     try:
-        data = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
+        if path.suffix == ".npy":
+            data = np.load(path)
+        else:
+            data = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
     except (ValueError, OSError) as exc:
         raise UsageError(f"--targets {spec!r}: cannot read numbers from the file: {exc}") from exc
     data = np.asarray(data, dtype=np.float64)
     if data.ndim != 2 or data.shape[1] != d or data.shape[0] == 0:
-        raise UsageError(f"--targets {spec!r}: expected an array of shape (K, {d}) (one target per row), got {data.shape}")
+        raise UsageError(
+            f"--targets {spec!r}: expected an array of shape (K, {d}) (one target per row), got {data.shape}"
+        )
     if not np.all(np.isfinite(data)):
         raise UsageError(f"--targets {spec!r}: contains NaN or infinite values")
     return path.stem, data
 
 
-def reach(plant: Any, inverse: Any, forward: Any, targets: np.ndarray, beta: np.ndarray, device: str = "cpu") -> dict[str, np.ndarray]:
+def reach(
+    plant: Any, inverse: Any, forward: Any, targets: np.ndarray, beta: np.ndarray, device: str = "cpu"
+) -> dict[str, np.ndarray]:
     """Apply ``pi(targets)`` to the plant; per-target arrays of the evaluation."""
     est = error_estimate(targets, inverse, forward, beta, device)
     outcomes = plant.apply_batch(est.u)

@@ -178,7 +178,9 @@ class ActiveLearner:
         }
         return states, extra
 
-    def restore(self, states: dict[str, dict[str, np.ndarray]], extra: dict[str, Any], rows: dict[str, np.ndarray]) -> None:
+    def restore(
+        self, states: dict[str, dict[str, np.ndarray]], extra: dict[str, Any], rows: dict[str, np.ndarray]
+    ) -> None:
         """Return to the state after ``extra['n_rows']`` rows of ``rows`` (a checkpoint)."""
         n = int(extra["n_rows"])
         self.plugins.forward.load_state_dict(states.get("forward", {}))

@@ -49,7 +49,9 @@ class InverseObjective:
         return reach + bound + self.eta * (u**2).sum()
 
 
-def training_points(integral_grid: np.ndarray, reachable: np.ndarray, data_x: np.ndarray, use_integral: bool) -> np.ndarray:
+def training_points(
+    integral_grid: np.ndarray, reachable: np.ndarray, data_x: np.ndarray, use_integral: bool
+) -> np.ndarray:
     """The points the sum of (5.81) runs over: ``X~_c ∪ D_X`` (or ``D_X`` alone, ablation 6.3).
 
     The data points are always included: they are surely reachable, and early on

@@ -84,14 +84,15 @@ def check_forward_model(cls: type, config: Any = None, problem: Problem = DEFAUL
     model.fit(U, X)
     assert model.n == 20, f"n should be 20 after fit, got {model.n}"
     incremental = cls(_config(cls, config), _context(problem))
-    for u, x in zip(U, X):
+    for u, x in zip(U, X, strict=True):
         incremental.add(u, x)
     q = torch.as_tensor(problem.limits.sample(rng, 7), dtype=torch.float64).requires_grad_(True)
     phi, s = model.predict_with_error_scale(q)
     assert phi.shape == (7, problem.d) and s.shape == (7, problem.d), "prediction shapes must be (N, d)"
     assert phi.dtype == torch.float64, "forward models compute in float64"
     assert torch.all(s >= 0), "error scale must be non-negative"
-    assert torch.allclose(model.predict(q), phi) and torch.allclose(model.error_scale(q), s), "combined call disagrees"
+    assert torch.allclose(model.predict(q), phi), "predict disagrees with predict_with_error_scale"
+    assert torch.allclose(model.error_scale(q), s), "error_scale disagrees with predict_with_error_scale"
     assert torch.allclose(incremental.predict(q), phi, atol=1e-6), "add() one by one disagrees with fit()"
     (phi.sum() + s.sum()).backward()
     assert q.grad is not None and torch.all(torch.isfinite(q.grad)), "gradients w.r.t. u must exist and be finite"
@@ -99,7 +100,8 @@ def check_forward_model(cls: type, config: Any = None, problem: Problem = DEFAUL
     assert torch.allclose(model.predict(Ut), torch.as_tensor(X), atol=0.05), "should (nearly) fit its data"
     clone = cls(_config(cls, config), _context(problem))
     clone.load_state_dict(model.state_dict())
-    assert torch.equal(clone.predict(q.detach()), model.predict(q.detach())), "state_dict round trip changes predictions"
+    q = q.detach()
+    assert torch.equal(clone.predict(q), model.predict(q)), "state_dict round trip changes predictions"
 
 
 def check_inverse_model(cls: type, config: Any = None, problem: Problem = DEFAULT_PROBLEM) -> None:

@@ -81,7 +81,7 @@ class Box:
         counts = (points_per_dim,) * self.dim if isinstance(points_per_dim, int) else tuple(points_per_dim)
         if len(counts) != self.dim or min(counts) < 2:
             raise ValueError(f"need at least 2 grid points in each of {self.dim} dimensions, got {counts}")
-        axes = [np.linspace(lo, hi, k) for lo, hi, k in zip(self.low, self.high, counts)]
+        axes = [np.linspace(lo, hi, k) for lo, hi, k in zip(self.low, self.high, counts, strict=True)]
         mesh = np.meshgrid(*axes, indexing="ij")
         return np.stack([m.ravel() for m in mesh], axis=-1)
 

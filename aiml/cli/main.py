@@ -84,7 +84,7 @@ def _loop_with_progress(session: Any, quiet: bool) -> Any:
     try:
         with Progress(
             TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-            TextColumn("{task.speed:.2f} it/s" if False else "{task.fields[status]}"),
+            TextColumn("{task.fields[status]}"),
             console=console, disable=quiet, transient=False,
         ) as progress:
             budget = session.resolved.config.run.budget
@@ -108,7 +108,7 @@ def explore(
     device: Annotated[str | None, typer.Option(help="torch device: cpu, cuda, cuda:N (run.device)")] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c", help="TOML config file")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a field: section.key=value")] = None,
-    out: Annotated[Path | None, typer.Option(help="run file to write (run.out); default runs/<plant>-<time>.h5")] = None,
+    out: Annotated[Path | None, typer.Option(help="run file (run.out); default runs/<plant>-<time>.h5")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Learn an inverse model of a plant by active exploration (thesis 5.5)."""
@@ -156,7 +156,7 @@ def resume(
 @app.command()
 def evaluate(
     run_file: Annotated[Path | None, typer.Argument(help="run file (default: the newest under runs/)")] = None,
-    targets: Annotated[str, typer.Option(help="target set of the plant (e.g. grid137) or a (K, d) .npy/.csv file")] = "grid137",
+    targets: Annotated[str, typer.Option(help="plant target set (grid137) or a (K, d) .npy/.csv")] = "grid137",
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object on stdout")] = False,
 ) -> None:
     """Reach targets with the learned inverse on the real plant; store and print the errors."""
@@ -227,7 +227,7 @@ def plugins_list(as_json: Annotated[bool, typer.Option("--json", help="print one
 @plugins_app.command("show")
 def plugins_show(
     name: Annotated[str, typer.Argument(help="plugin name or module:Class")],
-    role: Annotated[str | None, typer.Option(help="plant, forward, inverse or explorer (if the name is ambiguous)")] = None,
+    role: Annotated[str | None, typer.Option(help="plant, forward, inverse or explorer")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Show a plugin's description and its config fields (imports the plugin)."""

@@ -25,8 +25,9 @@ def plant():
 def _interpolant_norm(plant, k):
     U = Box.unit(3).grid(k)
     X = np.stack([o.x for o in plant.apply_batch(U)])
+    problem = Problem(plant.limits, plant.bounding_box)
     f = KernelRidgeForward(KernelRidgeForward.Config(length_scale=0.5, sigma=1e-3),
-                           PluginContext(rng=np.random.default_rng(0), problem=Problem(plant.limits, plant.bounding_box)))
+                           PluginContext(rng=np.random.default_rng(0), problem=problem))
     f.fit(U, X)
     return f.rkhs_norm()
 

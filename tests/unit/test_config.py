@@ -29,9 +29,9 @@ def test_parse_assignment_types():
     assert parse_assignment("method.beta=[1, 2]") == (["method", "beta"], [1, 2])
     assert parse_assignment("explorer.name=random-box") == (["explorer", "name"], "random-box")
     assert parse_assignment("method.use_bound=false") == (["method", "use_bound"], False)
-    with pytest.raises(UsageError, match="section.key=value"):
+    with pytest.raises(UsageError, match=r"section\.key=value"):
         parse_assignment("c=1")
-    with pytest.raises(UsageError, match="unknown section 'robot'"):
+    with pytest.raises(UsageError, match=r"unknown section 'robot'"):
         parse_assignment("robot.x=1")
 
 

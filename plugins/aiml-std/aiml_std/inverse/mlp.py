@@ -11,6 +11,7 @@ optimiser's moments persist across points and are part of the checkpoint.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from itertools import pairwise
 
 import numpy as np
 import torch
@@ -45,7 +46,7 @@ class MLPInverse:
         self._x_half = torch.as_tensor(box.width / 2, **dd)
         layers: list[torch.nn.Module] = []
         sizes = [problem.d] + [config.width] * config.hidden_layers
-        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        for fan_in, fan_out in pairwise(sizes):
             layers += [torch.nn.Linear(fan_in, fan_out), torch.nn.ReLU()]
         layers.append(torch.nn.Linear(sizes[-1], problem.m))
         self.net = torch.nn.Sequential(*layers).to(**dd)
@@ -54,8 +55,9 @@ class MLPInverse:
             for layer in self.net:
                 if isinstance(layer, torch.nn.Linear):
                     bound = 1.0 / np.sqrt(layer.in_features)
-                    layer.weight.copy_(torch.empty(layer.weight.shape, dtype=torch.float64).uniform_(-bound, bound, generator=generator))
-                    layer.bias.copy_(torch.empty(layer.bias.shape, dtype=torch.float64).uniform_(-bound, bound, generator=generator))
+                    for tensor in (layer.weight, layer.bias):
+                        draw = torch.empty(tensor.shape, dtype=torch.float64)
+                        tensor.copy_(draw.uniform_(-bound, bound, generator=generator))
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
 
     def predict(self, x: torch.Tensor) -> torch.Tensor:
@@ -93,8 +95,10 @@ class MLPInverse:
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
         for i, param in enumerate(self.net.parameters()):
             if f"adam.{i}.step" in state:
-                self.optimizer.state[param] = {
-                    "step": torch.tensor(float(np.asarray(state[f"adam.{i}.step"]))),
-                    "exp_avg": torch.as_tensor(np.asarray(state[f"adam.{i}.exp_avg"]), dtype=torch.float64, device=self.device).clone(),
-                    "exp_avg_sq": torch.as_tensor(np.asarray(state[f"adam.{i}.exp_avg_sq"]), dtype=torch.float64, device=self.device).clone(),
+                moments = {
+                    key: torch.as_tensor(np.asarray(state[f"adam.{i}.{key}"]), dtype=torch.float64,
+                                         device=self.device).clone()
+                    for key in ("exp_avg", "exp_avg_sq")
                 }
+                self.optimizer.state[param] = {"step": torch.tensor(float(np.asarray(state[f"adam.{i}.step"]))),
+                                               **moments}
