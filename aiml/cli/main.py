@@ -27,7 +27,9 @@ app = typer.Typer(
 )
 plugins_app = typer.Typer(help="List and inspect installed plugins.", no_args_is_help=True)
 config_app = typer.Typer(help="Validate run configs and show their schema.", no_args_is_help=True)
+plants_app = typer.Typer(help="Inspect plants and choose settings for them.", no_args_is_help=True)
 app.add_typer(plugins_app, name="plugins")
+app.add_typer(plants_app, name="plants")
 app.add_typer(config_app, name="config")
 
 STATE = {"debug": False}
@@ -260,6 +262,50 @@ def plugins_show(
     for field, spec in data["config"].items():
         table.add_row(field, json.dumps(spec.get("default")), spec.get("description", ""))
     console.print(table)
+
+
+# ---------------------------------------------------------------------- plants
+@plants_app.command("probe")
+def plants_probe(
+    name: Annotated[str, typer.Argument(help="plant plugin name or module:Class")],
+    set_: Annotated[list[str] | None, typer.Option("--set", help="plant option: plant.key=value")] = None,
+    samples: Annotated[int, typer.Option(min=8, max=100_000, help="random commands to apply")] = 64,
+    norms: Annotated[bool, typer.Option(help="also estimate RKHS norms of the outputs (to choose beta)")] = False,
+    length_scale: Annotated[list[float] | None, typer.Option(help="length-scales to test with --norms")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Limits, bounding box, u0 and its equilibrium, time per equilibrium; optionally RKHS norms."""
+    import numpy as np
+
+    from aiml.assemble import build, resolve
+    from aiml.calibrate import interpolant_norms, probe
+
+    resolved = resolve(_raw_config(None, set_, {"plant.name": name}))
+    plugins = build(resolved)
+    try:
+        data = probe(plugins.plant, samples, np.random.default_rng(0))
+    finally:
+        plugins.plant.close()
+    commands, outcomes = data.pop("_commands"), data.pop("_outcomes")
+    data["plant"] = name
+    if norms:
+        scales = length_scale or [0.2, 0.3, 0.5]
+        data["rkhs_norms"] = interpolant_norms(commands, outcomes, plugins.problem, scales)
+        data["defaults"] = {"method.beta": resolved.config.method.beta, "method.c": resolved.config.method.c,
+                            "forward": {k: v for k, v in resolved.config.forward.items() if k != "name"}}
+    if as_json:
+        _print_json(data)
+        return
+    from rich.console import Console
+
+    console = Console()
+    for key, value in data.items():
+        if key != "rkhs_norms":
+            console.print(f"[bold]{key}[/]: {value}")
+    for scale, row in data.get("rkhs_norms", {}).items():
+        console.print(f"[bold]l = {scale}[/]: interpolant norm by n {row['norm_by_n']}, growth over the last "
+                      f"doubling {[round(g, 3) for g in row['growth_last_doubling']]}, "
+                      f"suggested beta {row['suggested_beta']}")
 
 
 # ---------------------------------------------------------------------- config

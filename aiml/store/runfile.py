@@ -77,8 +77,12 @@ class RunFile:
         if not p.is_file():
             raise RunFileError(f"run file {str(p)!r} does not exist")
         try:
-            h5 = h5py.File(p, "r+" if writable else "r")
+            # readers do not take the lock, so a running exploration can be inspected; writers do
+            h5 = h5py.File(p, "r+") if writable else h5py.File(p, "r", locking=False)
         except OSError as exc:
+            if "lock" in str(exc):
+                raise RunFileError(f"run file {str(p)!r} is open for writing by another process "
+                                   "(a running `aiml explore`?)") from exc
             raise RunFileError(f"run file {str(p)!r} is not a readable HDF5 file: {exc}") from exc
         schema, version = h5.attrs.get("schema"), h5.attrs.get("schema_version")
         if schema != SCHEMA_NAME:
