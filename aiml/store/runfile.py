@@ -78,7 +78,7 @@ class RunFile:
             raise RunFileError(f"run file {str(p)!r} does not exist")
         try:
             # readers do not take the lock, so a running exploration can be inspected; writers do
-            h5 = h5py.File(p, "r+") if writable else h5py.File(p, "r", locking=False)
+            h5 = h5py.File(p, "r+") if writable else cls._open_reader(p)
         except OSError as exc:
             if "lock" in str(exc):
                 raise RunFileError(f"run file {str(p)!r} is open for writing by another process "
@@ -98,6 +98,15 @@ class RunFile:
         if writable:
             run._remove_stale_temporaries()
         return run
+
+    @staticmethod
+    def _open_reader(path: Path) -> h5py.File:
+        try:
+            return h5py.File(path, "r", locking=False)
+        except OSError as exc:  # already open in this process with locking: HDF5 wants the same flags
+            if "flag values don't match" not in str(exc):
+                raise
+            return h5py.File(path, "r")
 
     def close(self) -> None:
         if self.h5.id.valid:

@@ -151,3 +151,14 @@ def test_existing_out_is_refused(short_run):
     cwd, proc = short_run
     existing = proc.stdout.strip().splitlines()[-1]
     _assert_clean_failure(run_cli("explore", "--out", existing, "-q", cwd=cwd), "already exists")
+
+
+def test_plants_probe_reports_timing_and_norms():
+    proc = run_cli("plants", "probe", "planar-arm", "--norms", "--samples", "200", "--length-scale", "0.5", "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["u0"] == [0.5, 0.5, 0.5] and len(data["x_u0"]) == 2
+    assert data["all_inside_bounding_box"] and data["seconds_per_equilibrium"] > 0
+    norms = data["rkhs_norms"]["0.5"]
+    assert all(0.5 < v < 2.0 for v in norms["norm_by_n"]["200"])
+    assert norms["suggested_beta"] > max(norms["norm_by_n"]["200"])
