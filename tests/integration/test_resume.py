@@ -115,3 +115,30 @@ def test_kill_9_loses_at_most_the_point_in_flight(tmp_path):
         rows, _ = _rows(path)
         assert len(rows["u"]) == 30
         _assert_same_rows(ref_rows, rows, 30)
+
+
+def test_ctrl_c_finishes_the_point_saves_and_resumes(tmp_path):
+    path = tmp_path / "interrupted.h5"
+    sets = ["--set", "method.n_noisy=5", "--set", "method.integral_grid=15", "--set", "method.explore_grid=40"]
+    proc = subprocess.Popen([sys.executable, "-m", "aiml.cli.main", "explore", "--budget", "400", "-q",
+                             "--out", str(path), *sets], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if path.exists():
+            with RunFile.open(path) as run:
+                if run.n_rows >= 5:
+                    break
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+    assert "finishing the current point" in stderr and "stopped early" in stderr
+    with RunFile.open(path) as run:
+        assert run.status == "interrupted"
+        n = run.n_rows
+        assert 5 <= n < 400 and run.checkpoints()[-1] == n  # nothing lost, nothing half-done
+    resumed = subprocess.run([sys.executable, "-m", "aiml.cli.main", "resume", str(path), "--budget", str(n + 3),
+                              "-q"], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    with RunFile.open(path) as run:
+        assert run.n_rows == n + 3 and run.status == "complete"
