@@ -438,3 +438,33 @@ def test_bad_data_shapes_are_rejected():
         model.add(np.array([0.1, np.nan, 0.2]), np.zeros(2))
     with pytest.raises(UsageError, match="problem"):
         KernelRidgeForward(Config(), PluginContext(rng=np.random.default_rng(0)))
+
+
+def test_error_scale_stays_accurate_near_the_data_of_an_ill_conditioned_model():
+    """Regression: where s ~ 1e-4 and cond(G) ~ 1e8 (1200 exploration points, sigma = 1e-3), the
+    folded form 1 - kappa^T B kappa lost all digits of s and returned 0, so the bound (4.19)
+    failed by rounding alone (14 of 137 grid targets on planar-arm). Estimates (no gradient)
+    go through the Cholesky factor; the bound must now hold with no tolerance at all."""
+    rng = np.random.default_rng(7)
+    m, d, ls = 3, 2, 0.5
+    lsv = np.full(m, ls)
+    centres = rng.uniform(0, 1, (7, m))
+    coef = rng.normal(size=(7, d))
+    norms = np.sqrt(np.einsum("kj,kl,lj->j", coef, gauss(centres, centres, lsv), coef))
+    U = rng.random((600, m))
+    model = make(m, d, length_scale=ls, sigma=1e-3, mean_prior=[0.0] * d)
+    model.fit(U, gauss(U, centres, lsv) @ coef)
+    G = gauss(U, U, lsv) + 1e-6 * np.eye(len(U))
+    assert np.linalg.cond(G) > 1e7
+    near = U[rng.integers(0, len(U), 3000)] + rng.normal(scale=2e-3, size=(3000, m))
+    with torch.no_grad():
+        pred, s = (a.numpy() for a in model.predict_with_error_scale(t(near)))
+    err = np.abs(gauss(near, centres, lsv) @ coef - pred)
+    assert np.all(err <= norms * s)
+    # and s agrees with a float64 reference through SciPy's Cholesky factor
+    L = np.linalg.cholesky(G)
+    kap = gauss(near, U, lsv)
+    v = scipy.linalg.solve_triangular(L, kap.T, lower=True)
+    w = scipy.linalg.solve_triangular(L.T, v, lower=False)
+    s_ref = np.sqrt(np.maximum(1 - (v**2).sum(0) - 1e-6 * (w**2).sum(0), 0))
+    assert np.allclose(s[:, 0], s_ref, rtol=1e-5, atol=1e-9)

@@ -202,6 +202,7 @@ class _Group:
     U_scaled: torch.Tensor  # (cap, m): (u - centre) / l of the data
     L: torch.Tensor  # (cap, cap): lower Cholesky factor of G in its leading (n, n) block
     committed: torch.Tensor | None = None  # contiguous copy of L[:n0, :n0] (fast triangular solves)
+    factor: torch.Tensor | None = None  # contiguous L[:n, :n] at the last prepare (stable error scale)
     n0: int = 0  # size of ``committed``
     # filled by prepare():
     data: torch.Tensor | None = None  # (n, m) contiguous copy of U_scaled[:n]
@@ -557,6 +558,7 @@ class KernelRidgeForward:
                 g.data = g.alpha = g.B = g.mean = None
                 continue
             L = g.L[:n, :n].contiguous()
+            g.factor = L
             g.data = g.U_scaled[:n].clone()
             resid = self._X[:n, g.outputs] - self._mean[g.outputs]
             g.alpha = torch.cholesky_solve(resid, L, upper=False)
@@ -592,13 +594,37 @@ class KernelRidgeForward:
         for g in self._groups:
             assert g.data is not None and g.alpha is not None and g.B is not None and g.mean is not None
             a = (u - self._centre) / g.length_scale
-            if want_s:
+            if want_s and not (torch.is_grad_enabled() and u.requires_grad):
+                K = gaussian_kernel(a, g.data)
+                preds.append(torch.addmm(g.mean, K, g.alpha))
+                scales.append(_safe_sqrt(1.0 - self._stable_quadratic_form(g, K))[:, None].expand(N, len(g.outputs)))
+            elif want_s:
                 pred, q = kernel_query(a, g.data, g.alpha, g.mean, g.B)
                 preds.append(pred)
                 scales.append(_safe_sqrt(1.0 - q)[:, None].expand(N, len(g.outputs)))
             else:  # no (N, n) x (n, n) product needed
                 preds.append(torch.addmm(g.mean, gaussian_kernel(a, g.data), g.alpha))
         return (self._assemble(preds) if want_pred else None, self._assemble(scales) if want_s else None)
+
+    def _stable_quadratic_form(self, g: _Group, K: torch.Tensor) -> torch.Tensor:
+        """``kappa^T G^-1 kappa + sigma^2 kappa^T G^-2 kappa`` ``(N,)`` through the Cholesky factor.
+
+        With ``v = L^-1 kappa`` and ``w = L^-T v = G^-1 kappa`` this is ``||v||^2 + sigma^2 ||w||^2``:
+        sums of squares, no cancellation before the final ``1 - q``. The folded form
+        ``kappa^T B kappa`` of the training path sums terms of size ``||B|| ~ 1/sigma^2`` that
+        cancel to ``q ~ 1``; near the data (``s ~ 1e-4``, condition number ~1e8) its rounding
+        error exceeded ``s^2`` itself and ``s`` came out as 0, so bounds were violated by
+        rounding alone. Used whenever no gradient is needed (every estimate and bound); the
+        training loss keeps the one-GEMM form, where an absolute error ~1e-9 in ``s^2`` is
+        immaterial.
+        """
+        assert g.factor is not None
+        v = torch.linalg.solve_triangular(g.factor, K.T, upper=False)
+        q = (v * v).sum(0)
+        if not self._gp and g.sigma2 > 0.0:
+            w = torch.linalg.solve_triangular(g.factor.T, v, upper=True)
+            q = q + g.sigma2 * (w * w).sum(0)
+        return q
 
     def _assemble(self, parts: list[torch.Tensor]) -> torch.Tensor:
         out = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
