@@ -189,7 +189,7 @@ def evaluate(
     scale, unit = (1000.0, "mm") if summary["units"] == "m" else (1.0, summary["units"])
     from rich.table import Table
 
-    table = Table(title=f"{name}: {summary['n_targets']} targets after {summary['n_points']} points ({path})")
+    table = Table(title=f"{name}: {summary['n_targets']} targets, {summary['n_points']} points")
     table.add_column("statistic")
     table.add_column(f"value ({unit})", justify="right")
     for key in ("mean_error", "std_error", "median_error", "max_error", "mean_estimate"):
@@ -198,7 +198,9 @@ def evaluate(
     table.add_row("settled", f"{100 * summary['settled_fraction']:.1f} %")
     from rich.console import Console
 
-    Console().print(table)
+    console = Console()
+    console.print(f"run file: {path}", highlight=False, soft_wrap=True)
+    console.print(table)
 
 
 # ---------------------------------------------------------------------- plugins
