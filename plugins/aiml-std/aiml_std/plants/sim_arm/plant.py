@@ -1,0 +1,220 @@
+"""``sim-arm``: the thesis's simulated musculoskeletal arm as a :class:`aiml.protocols.Plant`.
+
+A command ``u in [0, 1]^6`` (muscle stimulations, spec muscle order) is held until the arm comes to
+rest (:func:`.simulate.simulate`); the outcome is the equilibrium hand position (m) or joint angles
+(rad). See the package docstring for the module layout and ``/work/shared/arm-model.md`` for the model.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from aiml.errors import PlantError, UsageError
+from aiml.protocols import PluginContext
+from aiml.types import Box, FloatArray, Outcome
+from aiml_std.plants.sim_arm.params import ArmParams
+from aiml_std.plants.sim_arm.simulate import U0, SimResult, SimSettings, hand_position, rest_state, simulate_many
+from aiml_std.plants.sim_arm.simulate import simulate as simulate_one
+
+#: Tolerance of the range check of a command (``u`` may exceed ``[0, 1]`` by this much; it is then clipped).
+U_TOLERANCE = 1e-12
+#: Default bounding box of the hand (m): contains every equilibrium of the default arm (see :class:`SimArm`).
+HAND_BOX = Box((-0.2, -0.75), (0.75, 0.35))
+#: Default bounding box of the joint angles (rad): every measured equilibrium posture (shoulder -20..86 deg,
+#: elbow 4..150 deg) with a margin of at least 0.1 rad (the elbow's upper limit spring allows ~5 deg more).
+JOINT_BOX = Box((-0.5, -0.1), (1.7, 2.8))
+#: Chunks per worker in :meth:`SimArm.apply_batch` (load balance vs. per-task overhead).
+CHUNKS_PER_WORKER = 4
+
+
+class SimArm:
+    """The 2-joint, 6-muscle arm of the thesis (Haeufle 2014 MTUs, Hatze activation), held to equilibrium.
+
+    Attributes:
+        limits: ``[0, 1]^6``, the admissible stimulations.
+        bounding_box: the hand box ``[-0.2, 0.75] x [-0.75, 0.35]`` m (outcome ``"hand"``) or the
+            joint box ``[-0.5, 1.7] x [-0.1, 2.8]`` rad (``"joints"``).
+        u0: ``(0.22, 0.05, 0.12, 0.05, 0.15, 0.12)``, the thesis's first command (6.1).
+        x_units: ``"m"`` (hand) or ``"rad"`` (joints).
+        antagonistic_pairs: ``((0, 1), (2, 3), (4, 5))``: shoulder, elbow and bi-articular pairs.
+        rest: the fixed rest state ``(16,)``, the equilibrium under ``u0``.
+        state: the current state ``(16,)``, where the next :meth:`apply` starts with ``start = "previous"``.
+
+    **Deviation from the thesis's bounding box** ``[-0.2, 0.65] x [-0.7, 0.2]``: our arm (spec
+    ``arm-model.md`` §5/§8, whose moment arms and joint limits are assumptions) reaches further up and
+    forward: up to ``x = 0.68``, ``y = +0.26`` m in the spec's sample, and (1000 random commands plus
+    all 64 corners of ``U``, measured for this plugin) ``x`` in ``[-0.10, 0.69]``, ``y`` in ``[-0.69, 0.29]`` m
+    (the negative ``x`` only from corner commands; mean over the random ones ``(0.39, -0.31)``).
+    The default box keeps the thesis's left edge ``x = -0.2`` (the hand gets behind the shoulder only
+    for a few corner commands, to ``x = -0.10``; spec §8: the elbow flexes passively when the
+    shoulder retroverts) and widens the other edges to hold every measured outcome with a margin of
+    at least 0.05 m: ``[-0.2, 0.75] x [-0.75, 0.35]``. A run may override it (``method.bounding_box``).
+    """
+
+    class Config(SimSettings):
+        """Outcome, start state, parallelism and the model; the inherited fields set the solver and equilibrium test."""
+
+        outcome: Literal["hand", "joints"] = Field(
+            "hand", description="what x is: the hand position (m, spec §1) or the joint angles (rad)"
+        )
+        start: Literal["previous", "rest"] = Field(
+            "previous",
+            description="where apply() starts: the previous equilibrium of this plant (as a real arm) or the "
+            "fixed rest state (the u0 equilibrium); apply_batch always starts from rest",
+        )
+        workers: int | None = Field(
+            None, ge=1, le=256, description="processes for apply_batch (count); default os.cpu_count(); 1 = in-process"
+        )
+        pool_start: Literal["fork", "forkserver", "spawn"] = Field(
+            "fork",
+            description="how apply_batch starts its workers (multiprocessing start method): 'fork' starts at once and "
+            "works from any script; 'forkserver'/'spawn' avoid forking a multi-threaded parent but re-import the "
+            "main module (scripts need an if __name__ == '__main__' guard); falls back to 'spawn' where unavailable",
+        )
+        params: ArmParams = Field(default_factory=ArmParams, description="the model's parameters (arm-model.md)")
+
+    def __init__(self, config: SimArm.Config, ctx: PluginContext) -> None:
+        """Build the arm and compute its rest state (about 0.1 s; cached per parameter set)."""
+        self.config = config
+        self.ctx = ctx  # the simulation is deterministic: ctx.rng is not used
+        self.params = config.params
+        self.settings = SimSettings(**{k: getattr(config, k) for k in SimSettings.model_fields})
+        self.limits = Box.unit(6)
+        self.u0: FloatArray = np.array(U0, dtype=np.float64)
+        self.antagonistic_pairs: tuple[tuple[int, int], ...] = ((0, 1), (2, 3), (4, 5))
+        self.x_units = "m" if config.outcome == "hand" else "rad"
+        self.bounding_box = HAND_BOX if config.outcome == "hand" else JOINT_BOX
+        self.workers = config.workers or os.cpu_count() or 1
+        try:
+            self.rest = rest_state(self.params)
+        except RuntimeError as exc:
+            raise PlantError(str(exc)) from exc
+        self.state = self.rest.copy()
+        self._pool: ProcessPoolExecutor | None = None
+
+    # ------------------------------------------------------------------ commands
+
+    def _check_commands(self, u: Any, batch: bool) -> FloatArray:
+        arr = np.asarray(u, dtype=np.float64)
+        want = "(N, 6)" if batch else "(6,)"
+        if arr.ndim != (2 if batch else 1) or arr.shape[-1] != 6:
+            raise UsageError(f"sim-arm: commands must have shape {want}, got {np.shape(u)}")
+        if not np.all(np.isfinite(arr)):
+            raise UsageError("sim-arm: commands must be finite stimulations in [0, 1]^6; got NaN or inf")
+        if arr.size and (arr.min() < -U_TOLERANCE or arr.max() > 1.0 + U_TOLERANCE):
+            raise UsageError(
+                f"sim-arm: stimulations must lie in [0, 1]^6; got values in [{arr.min():.6g}, {arr.max():.6g}]"
+            )
+        return np.clip(arr, 0.0, 1.0)
+
+    def _outcome(self, res: SimResult) -> Outcome:
+        if not np.all(np.isfinite(res.y)):
+            raise PlantError(f"sim-arm: the simulation diverged ({res.message or 'non-finite state'})")
+        q = res.y[0:2].copy()
+        hand = hand_position(q, self.params)
+        extras: dict[str, Any] = {"q": q, "l_ce": res.l_ce.copy(), "a": res.a.copy(), "hand": hand}
+        if res.message:
+            extras["message"] = res.message
+        if res.times is not None:
+            extras["trajectory_t"], extras["trajectory_y"] = res.times, res.states
+        x = hand if self.config.outcome == "hand" else q
+        return Outcome(x=x.copy(), settled=bool(res.settled), time_s=float(res.t), extras=extras)
+
+    def apply(self, u: FloatArray) -> Outcome:
+        """Hold ``u`` ``(6,)`` in ``[0, 1]^6`` until equilibrium; ``UsageError`` for any other input.
+
+        Starts from :attr:`state` (``start = "previous"``, then updated to where the arm ends) or the
+        rest state. ``time_s`` is the simulated time until equilibrium was detected (or ``max_time``).
+        """
+        checked = self._check_commands(u, batch=False)
+        start = self.state if self.config.start == "previous" else self.rest
+        res = simulate_one(checked, start, self.params, self.settings)
+        out = self._outcome(res)
+        self.state = res.y.copy()
+        return out
+
+    def apply_batch(self, commands: FloatArray) -> list[Outcome]:
+        """One :class:`Outcome` per row of ``commands`` ``(N, 6)``, each from the rest state, on ``workers`` processes.
+
+        Results do not depend on the order, the batching or the number of workers (bit-identical):
+        every command is integrated on its own from the same start. :attr:`state` is not changed.
+        """
+        checked = self._check_commands(commands, batch=True)
+        n = len(checked)
+        if n == 0:
+            return []
+        if self.workers == 1 or n == 1:
+            results = simulate_many(checked, self.rest, self.params, self.settings)
+        else:
+            size = max(1, math.ceil(n / (self.workers * CHUNKS_PER_WORKER)))
+            chunks = [checked[i : i + size] for i in range(0, n, size)]
+            pool = self._get_pool()
+            futures = [pool.submit(simulate_many, c, self.rest, self.params, self.settings) for c in chunks]
+            results = [r for f in futures for r in f.result()]
+        return [self._outcome(r) for r in results]
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            # the workers run only NumPy/SciPy code of this plugin (no torch, no OpenMP): fork is safe for them
+            method = self.config.pool_start
+            if method not in multiprocessing.get_all_start_methods():
+                method = "spawn"
+            ctx = multiprocessing.get_context(method)
+            if method == "forkserver":
+                ctx.set_forkserver_preload(["aiml_std.plants.sim_arm.simulate"])
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+        return self._pool
+
+    def close(self) -> None:
+        """Shut the worker pool down (if one was started); safe to call twice."""
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def reset(self) -> None:
+        """Put the arm back to the rest state (the next ``start = "previous"`` apply starts there)."""
+        self.state = self.rest.copy()
+
+    # ------------------------------------------------------------------ method defaults
+
+    @classmethod
+    def method_defaults(cls, config: SimArm.Config | Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The thesis's settings (6.1) for ``outcome = "hand"``; radian-scaled ones for ``"joints"``.
+
+        Hand (m): beta 2, c 0.02, d_X 0.1, d_T 0.02, n_T 200, 22 noisy starts with sigma 1/15 and
+        1/30, eta 1e-5, 30 epochs, length-scale 0.2, sigma 1e-3, mean prior (0.4, -0.3) m, lr 5e-4.
+
+        Joints (rad): every setting in x units is multiplied by 3 rad/m (about 1 / L1, the hand moves
+        ~0.33 m per radian of shoulder rotation), so the method sees the same geometry in other units:
+        beta 6, c 0.06, d_X 0.3, d_T 0.06. ``sigma`` (a regulariser of the unit-amplitude kernel
+        matrix), the length-scale (u units), the noise (u units), eta, epochs and lr are unchanged;
+        the mean prior is the mean equilibrium posture over random commands, (0.2, 1.4) rad
+        ((0.19, 1.38) measured on 1000 uniform commands, rounded).
+        """
+        if config is None:
+            cfg = cls.Config()
+        elif isinstance(config, cls.Config):
+            cfg = config
+        else:
+            cfg = cls.Config.model_validate(dict(config))
+        common = {"target_memory": 200, "n_noisy": 22, "noise_common": 1 / 15, "noise_opposite": 1 / 30,
+                  "eta": 1e-5, "epochs": 30}
+        if cfg.outcome == "hand":
+            method = {"beta": 2.0, "c": 0.02, "trust_radius": 0.1, "target_separation": 0.02, **common}
+            mean = [0.4, -0.3]
+        else:
+            method = {"beta": 6.0, "c": 0.06, "trust_radius": 0.3, "target_separation": 0.06, **common}
+            mean = [0.2, 1.4]
+        return {
+            "method": method,
+            "forward": {"length_scale": 0.2, "sigma": 1e-3, "mean_prior": mean},
+            "inverse": {"lr": 5e-4},
+        }
