@@ -43,14 +43,21 @@ def steady_activation(C: ArmConstants, u: np.ndarray, l_ce: np.ndarray) -> np.nd
 
 def activation_rate(C: ArmConstants, a: np.ndarray, u: np.ndarray, l_ce: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``da/dt`` (1/s) at activation ``a`` (clamped), stimulation ``u``, ``l_CE`` (m) and ``v = dl_CE/dt`` (m/s)."""
-    nu, q0, k = C.nu_act, C.q0, C.k_act
-    ac = np.minimum(np.maximum(a, C.a_low), C.a_high)
+    return clamped_activation_rate(C, np.minimum(np.maximum(a, C.a_low), C.a_high), u, l_ce, v)
+
+
+def clamped_activation_rate(
+    C: ArmConstants, a: np.ndarray, u: np.ndarray, l_ce: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """:func:`activation_rate` for an ``a`` already clamped to ``[q0 + eps, 1 - eps]`` (the RHS's hot path)."""
+    nu, k = C.nu_act, C.k_act
     lr = _guard(C, l_ce * C.inv_l_opt)
-    one, act = 1.0 - ac, ac - q0
+    k_lr = k - lr
+    one, act = 1.0 - a, a - C.q0
     prod = one * act
-    scale = nu / (1.0 - q0)
-    gain = (C.rho_scale * C.m_act * scale) * lr / (k - lr) * u
-    rate = gain * one ** (1.0 + 1.0 / nu) * act ** (1.0 - 1.0 / nu) - (scale * C.m_act) * prod
+    scale = nu / (1.0 - C.q0)
+    rate = ((C.rho_scale * C.m_act * scale) * lr / k_lr * u) * one ** (1.0 + 1.0 / nu) * act ** (1.0 - 1.0 / nu)
+    rate = rate - (scale * C.m_act) * prod
     if C.full_ode:
-        rate = rate + (scale * k) * prod * (v * C.inv_l_opt) / (lr * (k - lr))
+        rate = rate + (scale * k) * prod * (v * C.inv_l_opt) / (lr * k_lr)
     return rate

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from aiml_std.plants.sim_arm.activation import activation_rate
+from aiml_std.plants.sim_arm.activation import clamped_activation_rate
 from aiml_std.plants.sim_arm.muscle import contraction, mtu
 from aiml_std.plants.sim_arm.params import ArmConstants
 from aiml_std.plants.sim_arm.skeleton import accelerations, limit_torque
@@ -50,12 +50,13 @@ def forces(C: ArmConstants, y: np.ndarray) -> dict[str, np.ndarray]:
 
 def rhs(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndarray:
     """``dy/dt`` ``(..., 16)`` at states ``y`` ``(..., 16)`` under stimulation ``u`` ``(6,)`` (batched form)."""
-    q, dq, l_ce, a = y[..., Q], y[..., DQ], y[..., LCE], y[..., ACT]
+    q, dq, l_ce = y[..., Q], y[..., DQ], y[..., LCE]
+    a = np.minimum(np.maximum(y[..., ACT], C.a_low), C.a_high)
     m = forces(C, y)
     F, v = m["F_mtu"], m["v"]
     tau = np.stack((-(F @ C.a1s), np.sum(m["r_e"] * F, axis=-1)), axis=-1) + limit_torque(C, q, dq)
     ddq = accelerations(C, q, dq, tau)
-    da = activation_rate(C, a, u, l_ce, v)
+    da = clamped_activation_rate(C, a, u, l_ce, v)
     return np.concatenate((dq, ddq, v, da), axis=-1)
 
 
@@ -100,7 +101,7 @@ def rhs_single(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndarray:
     out[2] = (m22 * r1 - m12 * r2) / det
     out[3] = (m11 * r2 - m12 * r1) / det
     out[LCE] = v
-    out[ACT] = activation_rate(C, a, u, l_ce, v)
+    out[ACT] = clamped_activation_rate(C, a, u, l_ce, v)
     return out
 
 

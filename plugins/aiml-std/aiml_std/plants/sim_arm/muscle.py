@@ -20,6 +20,13 @@ but without the loss of digits when ``4 C2 C0`` is small and finite where ``C2``
 muscle needs it. The right-hand side is dominated by NumPy call overhead (about 120 array
 operations on 6 numbers each), not by arithmetic; stacking the two branches on a leading axis was
 measured slower (broadcasting and indexing overhead).
+
+Check against the spec's §8 test vectors (``tests/unit/test_sim_arm.py``): every printed value is
+reproduced to its printed precision except one last digit. For the full-activation vector we get
+``F_MTU = 395.73246`` N against the printed 395.733 (``F_CE + F_PEE`` and ``F_SEE + F_SDE`` agree to
+1e-12 N, ``v = -0.33012170`` matches the printed -0.330122). Since ``dF_MTU/dv = 1084`` N s/m there,
+the printed ``v`` allows ``F_MTU`` in 395.7319 ... 395.7330: the spec's value is at the edge of its
+own rounding, not a different model.
 """
 
 from __future__ import annotations
@@ -27,7 +34,6 @@ from __future__ import annotations
 import numpy as np
 
 from aiml_std.plants.sim_arm.params import ArmConstants
-
 
 #: Floor of ``F_isom`` (-): reached only at absurd lengths (``l_CE < 0`` or ``> 4 l_CE,opt``, e.g. in a rejected
 #: trial step of an explicit solver); keeps ``a F_isom + A_rel > 0`` so no branch divides by zero.
@@ -81,24 +87,24 @@ def mtu(
     F_see = see_force(C, np.abs(l_mtu - l_ce))  # the reference code's |l_MTU - l_CE|
     aF = a * F_isom
     p = F_pee * C.F_max_inv
-    FaF = C.F_max * aF
     net = F_pee - F_see
-    base = C.R_se + (1.0 - C.R_se) * (aF + p)  # SDE force factor at v = 0: D0 = lB d base
+    nf = net + C.F_max * aF
+    db = C.d_se * (C.R_se + (1.0 - C.R_se) * (aF + p))  # SDE damping at v = 0: D0 = lB db
 
     # concentric (spec §2.1): L_A = 1 below l_CE,opt, F_isom above; (1 + 3a)/4; (3 + 4a)/7; the - root
     A_c = np.where(l_ce >= C.l_opt, F_isom, 1.0) * (C.A0_4 + C.A0_34 * a)
     lB_c = C.LB0_37 + C.LB0_47 * a
-    D0 = lB_c * C.d_se * base
+    D0 = lB_c * db
     C2 = C.D_R - C.D_1mR * (A_c - p)
-    v = _minus_root(C2, net - C2 * w - D0 - C.F_max * A_c, D0 * w - lB_c * (net + FaF))
+    v = _minus_root(C2, net - C2 * w - D0 - C.F_max * A_c, D0 * w - lB_c * nf)
     ecc = v > 0.0
     A, lB = A_c, lB_c
     if ecc.any():  # eccentric: van Soest & Bobbert asymptotes, the + root
         A_e = -C.F_e * aF
         lB_e = aF * (1.0 - C.F_e) / (C.S_e * (aF + A_c)) * lB_c
-        D0 = lB_e * C.d_se * base
+        D0 = lB_e * db
         C2 = C.D_R - C.D_1mR * (A_e - p)
-        v_e = _plus_root(C2, net - C2 * w - D0 - C.F_max * A_e, D0 * w - lB_e * (net + FaF))
+        v_e = _plus_root(C2, net - C2 * w - D0 - C.F_max * A_e, D0 * w - lB_e * nf)
         v = np.where(ecc, v_e, v)
         A = np.where(ecc, A_e, A_c)
         lB = np.where(ecc, lB_e, lB_c)

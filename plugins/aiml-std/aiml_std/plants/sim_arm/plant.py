@@ -29,8 +29,9 @@ U_TOLERANCE = 1e-12
 #: Default bounding box of the hand (m): contains every equilibrium of the default arm (see :class:`SimArm`).
 HAND_BOX = Box((-0.2, -0.75), (0.75, 0.35))
 #: Default bounding box of the joint angles (rad): every measured equilibrium posture (shoulder -20..86 deg,
-#: elbow 4..150 deg) with a margin of at least 0.1 rad (the elbow's upper limit spring allows ~5 deg more).
-JOINT_BOX = Box((-0.5, -0.1), (1.7, 2.8))
+#: elbow 4..150 deg) with a margin of at least 0.15 rad, and the retroversion and flexion limits (-30 and
+#: 150 deg) plus the ~5 deg their springs let the joints penetrate.
+JOINT_BOX = Box((-0.65, -0.1), (1.7, 2.8))
 #: Chunks per worker in :meth:`SimArm.apply_batch` (load balance vs. per-task overhead).
 CHUNKS_PER_WORKER = 4
 
@@ -41,12 +42,17 @@ class SimArm:
     Attributes:
         limits: ``[0, 1]^6``, the admissible stimulations.
         bounding_box: the hand box ``[-0.2, 0.75] x [-0.75, 0.35]`` m (outcome ``"hand"``) or the
-            joint box ``[-0.5, 1.7] x [-0.1, 2.8]`` rad (``"joints"``).
+            joint box ``[-0.65, 1.7] x [-0.1, 2.8]`` rad (``"joints"``).
         u0: ``(0.22, 0.05, 0.12, 0.05, 0.15, 0.12)``, the thesis's first command (6.1).
         x_units: ``"m"`` (hand) or ``"rad"`` (joints).
         antagonistic_pairs: ``((0, 1), (2, 3), (4, 5))``: shoulder, elbow and bi-articular pairs.
         rest: the fixed rest state ``(16,)``, the equilibrium under ``u0``.
         state: the current state ``(16,)``, where the next :meth:`apply` starts with ``start = "previous"``.
+
+    Unsettled outcomes: with the default 6 s limit about 0.5 % of uniform random commands (and a
+    fifth of the 64 corners of ``U``) are reported ``settled=False``: weakly activated arms swing
+    with little damping (``u = 0`` needs ~13 s), or a muscle far on its ascending limb creeps at
+    almost no force while the joints are already still (see :mod:`.simulate`).
 
     **Deviation from the thesis's bounding box** ``[-0.2, 0.65] x [-0.7, 0.2]``: our arm (spec
     ``arm-model.md`` §5/§8, whose moment arms and joint limits are assumptions) reaches further up and

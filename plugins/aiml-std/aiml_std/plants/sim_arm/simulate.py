@@ -6,10 +6,13 @@ by the worker pool of :class:`~.plant.SimArm`, and the hook for the reachable-se
 1. integrate ``dy/dt = f(y, u)`` (:mod:`.dynamics`) from ``start_state`` with a SciPy solver
    (default LSODA; see ``bench/sim_arm_solvers.py``), stepping the solver object directly and
    giving implicit methods the batched finite-difference Jacobian of :func:`.dynamics.jacobian`;
-2. **equilibrium detection**: after every step check ``max|dq| < dq_tol`` and ``max|da/dt| < da_tol``;
-   once both have held at every step for ``hold`` simulated seconds the arm counts as settled
-   (``max_step <= hold / 4`` so a hold spans several checks); if ``max_time`` passes first the
-   result is unsettled (e.g. an oscillation at a joint limit);
+2. **equilibrium detection**: after every step check ``max|dq| < dq_tol`` and ``max|da/dt| < da_tol``
+   (``da/dt`` from the solver's last ``f`` where it keeps one, Radau and the explicit methods; else
+   the mean rate over the step, which costs no extra RHS call); once both have held at every step
+   for ``hold`` simulated seconds the arm counts as settled (``max_step <= hold / 4`` by default, so
+   a hold spans several checks); if ``max_time`` passes first the result is unsettled: e.g. the
+   slowly decaying swing of a nearly relaxed arm (``u = 0`` needs ~13 s), or a muscle whose CE
+   creeps at almost no force with a slack tendon or far on its ascending limb;
 3. **polish** (optional, default on): a settled state is still a little off the fixed point (a
    velocity of 1e-3 rad/s decays with time constants of ~0.1 s: ~1e-4 rad). Newton steps on the
    reduced static equilibrium (:mod:`.statics`) from there land on the exact equilibrium the
@@ -17,6 +20,11 @@ by the worker pool of :class:`~.plant.SimArm`, and the hook for the reachable-se
    tolerances (to ~1e-12). The result is kept only if Newton converges within
    :data:`POLISH_RADIUS_Q` and :data:`POLISH_RADIUS_LCE` of the integrated state; otherwise the
    integrated state is reported.
+
+Cost (``bench/sim_arm_solvers.py``, 20 random commands, this 2-core machine under load): the
+default LSODA at rtol 1e-6 needs ~300 steps, ~460 RHS calls (~80 us each, NumPy call overhead) and
+~26 Jacobians (~180 us each) per equilibrium: 0.06-0.07 CPU seconds. Radau 0.14, BDF 0.08-0.10,
+RK45 0.12, DOP853 0.14-0.17 s, all to the same equilibrium (the system is only mildly stiff).
 
 Start states: :func:`.statics.initial_state` (``l_CE`` at force equilibrium for a posture, by
 bracketing root search, spec §7) and :func:`rest_state`, the equilibrium under the thesis's ``u0``
@@ -191,7 +199,8 @@ def simulate(
             break
     y_end = np.array(solver.y, dtype=np.float64)
     result = SimResult(
-        y=y_end, y_integrated=y_end.copy(), t=float(solver.t), settled=settled, t_settle=float(t_enter) if settled else math.nan,
+        y=y_end, y_integrated=y_end.copy(), t=float(solver.t), settled=settled,
+        t_settle=float(t_enter) if settled and t_enter is not None else math.nan,
         n_steps=n_steps, message=message if solver.status == "failed" else "",
     )
     if settled and s.polish:
