@@ -130,7 +130,7 @@ def test_ctrl_c_finishes_the_point_saves_and_resumes(tmp_path):
                     break
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
     assert "finishing the current point" in stderr and "stopped early" in stderr
     with RunFile.open(path) as run:
