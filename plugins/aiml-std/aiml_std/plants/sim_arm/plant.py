@@ -12,6 +12,7 @@ import multiprocessing
 import os
 from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -20,6 +21,7 @@ from pydantic import Field
 from aiml.errors import PlantError, UsageError
 from aiml.protocols import PluginContext
 from aiml.types import Box, FloatArray, Outcome
+from aiml_std.plants.reachable_raster import ReachableRaster
 from aiml_std.plants.sim_arm.params import ArmParams
 from aiml_std.plants.sim_arm.simulate import U0, SimResult, SimSettings, hand_position, rest_state, simulate_many
 from aiml_std.plants.sim_arm.simulate import simulate as simulate_one
@@ -32,6 +34,8 @@ HAND_BOX = Box((-0.2, -0.75), (0.75, 0.35))
 #: elbow 4..150 deg) with a margin of at least 0.15 rad, and the retroversion and flexion limits (-30 and
 #: 150 deg) plus the ~5 deg their springs let the joints penetrate.
 JOINT_BOX = Box((-0.65, -0.1), (1.7, 2.8))
+#: The shipped raster of the true reachable set (hand outcome, default parameters).
+DATA_FILE = Path(__file__).resolve().parents[2] / "data" / "sim_arm_reachable.npz"
 #: Chunks per worker in :meth:`SimArm.apply_batch` (load balance vs. per-task overhead).
 CHUNKS_PER_WORKER = 4
 
@@ -86,6 +90,13 @@ class SimArm:
             "main module (scripts need an if __name__ == '__main__' guard); falls back to 'spawn' where unavailable",
         )
         params: ArmParams = Field(default_factory=ArmParams, description="the model's parameters (arm-model.md)")
+        reachable_file: str | None = Field(
+            "builtin",
+            description="occupancy raster (.npz) of the true reachable set, for true_reachable, "
+            "distance_to_reachable and the grid137 targets; 'builtin' = the file shipped with the plugin "
+            "(made for the default parameters and the hand outcome; regenerate with "
+            "`python -m aiml_std.plants.sim_arm.reachable_set`); null = none",
+        )
 
     def __init__(self, config: SimArm.Config, ctx: PluginContext) -> None:
         """Build the arm and compute its rest state (about 0.1 s; cached per parameter set)."""
@@ -105,6 +116,8 @@ class SimArm:
             raise PlantError(str(exc)) from exc
         self.state = self.rest.copy()
         self._pool: ProcessPoolExecutor | None = None
+        self._raster: ReachableRaster | None = None
+        self._targets: FloatArray | None = None
 
     # ------------------------------------------------------------------ commands
 
@@ -184,6 +197,47 @@ class SimArm:
         pool, self._pool = self._pool, None
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+
+    # ------------------------------------------------------------------ the true reachable set
+
+    target_names: tuple[str, ...] = ("grid137",)
+
+    def _reachable(self) -> ReachableRaster:
+        """The raster of the true reachable set (loaded once), or a clear error why there is none."""
+        if self._raster is not None:
+            return self._raster
+        source = self.config.reachable_file
+        how = ("regenerate it with `python -m aiml_std.plants.sim_arm.reachable_set --out FILE` "
+               "and set plant.reachable_file")
+        if source is None:
+            raise UsageError(f"sim-arm: plant.reachable_file is null, so the true reachable set is unknown; {how}")
+        if source == "builtin":
+            if self.config.outcome != "hand" or self.params != ArmParams():
+                raise UsageError("sim-arm: the built-in reachable set is for the default parameters and the hand "
+                                 f"outcome; {how}")
+            path = DATA_FILE
+        else:
+            path = Path(source)
+        if not path.is_file():
+            raise UsageError(f"sim-arm: reachable-set file {str(path)!r} does not exist; {how}")
+        self._raster = ReachableRaster.load(path)
+        return self._raster
+
+    def true_reachable(self, x: FloatArray) -> np.ndarray:
+        """Mask ``(N,)`` of the rows of ``x`` ``(N, 2)`` in the sampled reachable set (cell size ~4 mm)."""
+        return self._reachable().contains(x)
+
+    def distance_to_reachable(self, x: FloatArray) -> FloatArray:
+        """Distance ``(N,)`` (m) from each row of ``x`` to the sampled reachable set, 0 inside (± one cell)."""
+        return self._reachable().distance(x)
+
+    def targets(self, name: str) -> FloatArray:
+        """``grid137``: 137 points of a regular lattice inside the reachable set, 1 cm from its edge (6.4)."""
+        if name not in self.target_names:
+            raise KeyError(name)
+        if self._targets is None:
+            self._targets = self._reachable().grid_targets(137, margin=0.01)
+        return self._targets.copy()
 
     def reset(self) -> None:
         """Put the arm back to the rest state (the next ``start = "previous"`` apply starts there)."""

@@ -25,8 +25,6 @@ import numpy as np
 
 from aiml_std.plants.reachable_raster import ReachableRaster
 
-DATA_FILE = Path(__file__).resolve().parents[2] / "data" / "sim_arm_reachable.npz"
-
 
 def sample_commands(rng: np.random.Generator, n: int, face_probability: float = 0.35) -> np.ndarray:
     """``n`` commands ``(n, 6)``: half uniform, half with inputs snapped to the cube's faces."""
@@ -82,14 +80,14 @@ def main() -> None:
     from rich.progress import Progress
 
     from aiml.protocols import PluginContext
-    from aiml_std.plants.sim_arm.plant import SimArm
+    from aiml_std.plants.sim_arm.plant import DATA_FILE, SimArm
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", type=int, default=6000)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--cell", type=float, default=0.004, help="raster cell size (m)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=DATA_FILE)
+    parser.add_argument("--out", type=Path, default=None, help="default: the plugin's built-in data file")
     args = parser.parse_args()
     plant = SimArm(SimArm.Config(reachable_file=None), PluginContext(rng=np.random.default_rng(0)))
     start = time.time()
@@ -99,8 +97,9 @@ def main() -> None:
     finally:
         plant.close()
     stats["seconds"] = time.time() - start
-    raster.save(args.out)
-    args.out.with_suffix(".json").write_text(json.dumps(stats, indent=1))
+    out = args.out or DATA_FILE
+    raster.save(out)
+    out.with_suffix(".json").write_text(json.dumps(stats, indent=1))
     print(json.dumps(stats, indent=1))
 
 
