@@ -3,7 +3,8 @@
     python bench/run.py --out bench/results.json [--max-n 1200]
 
 1. End-to-end: a 300-point planar-arm run with default settings (wall time, file size).
-2. Learner time per iteration (forward update + X_c estimate + 30 epochs of training +
+2. sim-arm: seconds per equilibrium on one core, equilibria per second batched on all cores.
+3. Learner time per iteration (forward update + X_c estimate + 30 epochs of training +
    exploration on the 100x100 grid), read from the ``learner_s`` metric of a real
    planar-arm run with the thesis's settings, as the median over the 21 iterations
    around n = 100, 300, 600, 1200; and a breakdown of one iteration at the largest n.
@@ -33,6 +34,31 @@ def run(budget: int, path: Path, seed: int = 0) -> float:
     finally:
         session.close()
     return time.perf_counter() - start
+
+
+def sim_arm(samples: int = 40) -> dict[str, float]:
+    """Seconds per sim-arm equilibrium on one core, and equilibria per second batched on all cores."""
+    from aiml.protocols import PluginContext
+    from aiml_std.plants.sim_arm.plant import SimArm
+
+    rng = np.random.default_rng(0)
+    commands = rng.random((samples, 6))
+    single = SimArm(SimArm.Config(workers=1, start="rest"), PluginContext(rng=rng))
+    start = time.perf_counter()
+    for u in commands[: samples // 2]:
+        single.apply(u)
+    per_eq = (time.perf_counter() - start) / (samples // 2)
+    single.close()
+    batched = SimArm(SimArm.Config(), PluginContext(rng=rng))
+    batched.apply_batch(commands[:4])  # start the pool
+    many = rng.random((samples * 4, 6))
+    start = time.perf_counter()
+    outcomes = batched.apply_batch(many)
+    rate = len(many) / (time.perf_counter() - start)
+    batched.close()
+    return {"seconds_per_equilibrium_one_core": per_eq, "equilibria_per_second_batched": rate,
+            "workers": batched.workers, "settled_fraction": float(np.mean([o.settled for o in outcomes])),
+            "target_equilibria_per_second": 20.0}
 
 
 def breakdown(path: Path) -> dict[str, float]:
@@ -71,10 +97,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("bench/results.json"))
     parser.add_argument("--max-n", type=int, default=1200)
+    parser.add_argument("--only", choices=["learner", "sim-arm"], default=None, help="run one part only")
     args = parser.parse_args()
     results: dict = json.loads(args.out.read_text()) if args.out.exists() else {}
     results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "processor": platform.processor() or platform.machine()}
+    if args.only != "learner":
+        results["sim_arm"] = sim_arm()
+        print(json.dumps(results["sim_arm"], indent=1))
+    if args.only == "sim-arm":
+        args.out.write_text(json.dumps(results, indent=2, sort_keys=True))
+        return
     with tempfile.TemporaryDirectory() as tmp:
         e2e = Path(tmp) / "e2e.h5"
         seconds = run(300, e2e)
