@@ -30,10 +30,12 @@ def main() -> None:
     L1, L2 = plant.params.segments.L1, plant.params.segments.L2
     elbow = np.array([L1 * np.sin(q[0]), -L1 * np.cos(q[0])])
     hand = elbow + np.array([L2 * np.sin(q[0] + q[1]), -L2 * np.cos(q[0] + q[1])])
-    relaxed = plant.apply(np.zeros(6)).x
+    relaxed_outcome = plant.apply(np.zeros(6))
+    relaxed = relaxed_outcome.x
+    relaxed_note = "" if relaxed_outcome.settled else f", unsettled after {relaxed_outcome.time_s:.0f} s"
     plant.close()
 
-    fig, ax = plt.subplots(figsize=(6.5, 6.5), dpi=120)
+    fig, ax = plt.subplots(figsize=(6.5, 8.0), dpi=120)
     extent = [raster.origin[0], raster.origin[0] + raster.mask.shape[0] * raster.cell,
               raster.origin[1], raster.origin[1] + raster.mask.shape[1] * raster.cell]
     ax.imshow(raster.mask.T, origin="lower", extent=extent, cmap="Greens", alpha=0.45, vmin=0, vmax=1.6)
@@ -43,7 +45,7 @@ def main() -> None:
     ax.plot(*targets.T, "k.", ms=3, label="grid137 targets")
     ax.plot([0, elbow[0], hand[0]], [0, elbow[1], hand[1]], "-o", color="tab:blue", lw=3,
             label=f"arm at the u0 equilibrium, hand ({hand[0]:.3f}, {hand[1]:.3f}) m")
-    ax.plot(*relaxed, "s", color="tab:orange", label=f"u = 0 (relaxed), hand ({relaxed[0]:.2f}, {relaxed[1]:.2f}) m")
+    ax.plot(*relaxed, "s", color="tab:orange", label=f"u = 0 (relaxed), hand ({relaxed[0]:.2f}, {relaxed[1]:.2f}) m{relaxed_note}")
     for box, style, name in ((plant.bounding_box, "--", "our bounding box"),):
         lo, hi = box.low_array, box.high_array
         ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], style, color="gray",
@@ -55,11 +57,11 @@ def main() -> None:
     ax.set_ylabel("y (m), up")
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower left", fontsize=7.5)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), fontsize=8, ncol=1, frameon=False)
     ax.set_title("sim-arm: equilibrium hand positions (shoulder at the origin)")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out)
+    fig.savefig(args.out, bbox_inches="tight")
     print(args.out)
 
 
