@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install quickstart test test-slow lint bench example results clean
+.PHONY: install quickstart test test-slow lint bench example results sim-arm-data sim-arm-study clean
 
 install: $(STAMP)
 
@@ -36,6 +36,15 @@ bench: install
 
 results: install
 	$(BIN)/python bench/planar_results.py --out docs/results
+
+# Regenerate sim-arm's shipped true reachable set (about 12 minutes on 2 cores).
+sim-arm-data: install
+	$(BIN)/python -m aiml_std.plants.sim_arm.reachable_set --samples 6000 --rounds 3
+	$(BIN)/python bench/sim_arm_figures.py --out docs/figures/sim_arm_reachable.png
+
+# The length-scale study of docs/sim-arm.md (300 points per setting).
+sim-arm-study: install
+	$(BIN)/python bench/sim_arm_lengthscale.py --out docs/results/sim_arm_lengthscale.json
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -45,7 +45,8 @@ def main() -> None:
     ax.plot(*targets.T, "k.", ms=3, label="grid137 targets")
     ax.plot([0, elbow[0], hand[0]], [0, elbow[1], hand[1]], "-o", color="tab:blue", lw=3,
             label=f"arm at the u0 equilibrium, hand ({hand[0]:.3f}, {hand[1]:.3f}) m")
-    ax.plot(*relaxed, "s", color="tab:orange", label=f"u = 0 (relaxed), hand ({relaxed[0]:.2f}, {relaxed[1]:.2f}) m{relaxed_note}")
+    label = f"u = 0 (relaxed), hand ({relaxed[0]:.2f}, {relaxed[1]:.2f}) m{relaxed_note}"
+    ax.plot(*relaxed, "s", color="tab:orange", label=label)
     for box, style, name in ((plant.bounding_box, "--", "our bounding box"),):
         lo, hi = box.low_array, box.high_array
         ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], style, color="gray",
