@@ -135,7 +135,8 @@ def build(resolved: Resolved, plant: Any = None) -> Plugins:
         raise UsageError(
             f"method.bounding_box has {bounding_box.dim} dimensions, the plant's outcome {plant.bounding_box.dim}"
         )
-    problem = Problem(limits=plant.limits, bounding_box=bounding_box, x_units=getattr(plant, "x_units", "m"))
+    problem = Problem(limits=plant.limits, bounding_box=bounding_box, x_units=getattr(plant, "x_units", "m"),
+                      u0=tuple(float(v) for v in plant.u0))
     built = {
         role: resolved.classes[role](resolved.plugin_configs[role], context(role, problem))
         for role in ("forward", "inverse", "explorer")

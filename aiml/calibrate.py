@@ -22,12 +22,19 @@ import numpy as np
 from aiml.protocols import PluginContext, Problem
 
 
-def probe(plant: Any, samples: int, rng: np.random.Generator) -> dict[str, Any]:
-    """Limits, bounding box, ``u0`` and its outcome, and the time per equilibrium."""
-    start = time.perf_counter()
+def probe(plant: Any, samples: int, rng: np.random.Generator, sequential: int = 8) -> dict[str, Any]:
+    """Limits, bounding box, ``u0`` and its outcome, and the time per equilibrium.
+
+    ``seconds_per_equilibrium`` is the mean wall time of ``sequential`` random commands applied one by
+    one with :meth:`Plant.apply` (one core; each starts where the previous ended, as in a run);
+    ``batch_equilibria_per_second`` the throughput of :meth:`Plant.apply_batch` on ``samples`` commands.
+    """
     out0 = plant.apply(np.asarray(plant.u0, dtype=float))
-    single = time.perf_counter() - start
     commands = plant.limits.sample(rng, samples)
+    start = time.perf_counter()
+    for command in commands[:sequential]:
+        plant.apply(command)
+    single = (time.perf_counter() - start) / min(sequential, samples)
     start = time.perf_counter()
     outcomes = plant.apply_batch(commands)
     batch = time.perf_counter() - start

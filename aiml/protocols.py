@@ -36,11 +36,15 @@ class Problem:
         bounding_box: a box containing the reachable set ``X`` (Def. 5.37); the grids
             of (5.79) are laid over it.
         x_units: unit of the outcome coordinates (``"m"`` or ``"rad"``).
+        u0: the plant's first command ``(m,)`` (thesis 6.1: "the initial muscle stimulation"),
+            or ``None``; an inverse model may start out as the constant ``u0`` so that its
+            first commands lie where the first data are (as in goal babbling's home posture).
     """
 
     limits: Box
     bounding_box: Box
     x_units: str = "m"
+    u0: tuple[float, ...] | None = None
 
     @property
     def m(self) -> int:

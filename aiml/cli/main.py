@@ -303,11 +303,22 @@ def plants_probe(
     console = Console()
     for key, value in data.items():
         if key != "rkhs_norms":
-            console.print(f"[bold]{key}[/]: {value}")
+            console.print(f"[bold]{key}[/]: {_rounded(value)}")
     for scale, row in data.get("rkhs_norms", {}).items():
         console.print(f"[bold]l = {scale}[/]: interpolant norm by n {row['norm_by_n']}, growth over the last "
                       f"doubling {[round(g, 3) for g in row['growth_last_doubling']]}, "
                       f"suggested beta {row['suggested_beta']}")
+
+
+def _rounded(value: Any, digits: int = 4) -> Any:
+    """``value`` with every float rounded to ``digits`` significant digits, for human-readable output."""
+    if isinstance(value, float):
+        return float(f"{value:.{digits}g}")
+    if isinstance(value, dict):
+        return {k: _rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_rounded(v, digits) for v in value]
+    return value
 
 
 # ---------------------------------------------------------------------- config

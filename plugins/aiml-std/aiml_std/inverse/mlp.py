@@ -12,13 +12,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from itertools import pairwise
+from typing import Literal
 
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from aiml.errors import UsageError
-from aiml.protocols import InverseLoss, PluginContext, StateDict
+from aiml.protocols import InverseLoss, PluginContext, Problem, StateDict
 
 
 class MLPInverse:
@@ -31,6 +32,12 @@ class MLPInverse:
         hidden_layers: int = Field(2, ge=1, le=8, description="number of hidden ReLU layers (thesis: 2)")
         lr: float = Field(5e-4, gt=0, le=1.0, description="Adam learning rate alpha_pi (thesis 6.1: 5e-4)")
         scale_inputs: bool = Field(True, description="map the bounding box to [-1, 1]^d before the first layer")
+        initial_output: Literal["u0", "centre"] = Field(
+            "u0",
+            description="what pi outputs before any training: the plant's u0 everywhere (output bias at "
+            "logit(u0); the bootstrap then explores around u0, where the first data "
+            "are) or the centre of the limits (PyTorch's default initialisation, sigmoid(~0))",
+        )
 
     def __init__(self, config: Config, ctx: PluginContext) -> None:
         if ctx.problem is None:
@@ -58,7 +65,20 @@ class MLPInverse:
                     for tensor in (layer.weight, layer.bias):
                         draw = torch.empty(tensor.shape, dtype=torch.float64)
                         tensor.copy_(draw.uniform_(-bound, bound, generator=generator))
+            if config.initial_output == "u0" and problem.u0 is not None:
+                self._start_at(np.asarray(problem.u0, dtype=np.float64), problem)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+
+    def _start_at(self, u0: np.ndarray, problem: Problem) -> None:
+        """Make ``pi(x) ~ u0`` for every ``x`` in the box: the output bias at ``logit(u0)``.
+
+        Why: with PyTorch's default initialisation ``pi(x) ~ (low + high) / 2``, which on sim-arm lies
+        ~5 kernel length-scales from ``u0``; there the error-bound term of (5.81) is flat (``s ~ 1``,
+        zero gradient), and the bootstrap's commands land in a co-contracted corner far from the data.
+        """
+        last = self.net[-1]
+        unit = np.clip((u0 - problem.limits.low_array) / problem.limits.width, 1e-3, 1 - 1e-3)
+        last.bias.copy_(torch.as_tensor(np.log(unit / (1 - unit)), dtype=torch.float64))
 
     def predict(self, x: torch.Tensor) -> torch.Tensor:
         """``pi(x)``: ``(N, d)`` -> ``(N, m)``, strictly inside the limits."""
