@@ -54,6 +54,13 @@ class RunSection(StrictModel):
         100, ge=1, description="keep the learner state of every k-th point for reports (count)"
     )
     torch_threads: int | None = Field(None, ge=1, le=256, description="torch intra-op threads (default: torch's)")
+    eval_every: int = Field(
+        0, ge=0, description="evaluate the current inverse on the plant every k points, held out from the data "
+        "(0: never); the learning curve of thesis 6.15 (count)"
+    )
+    eval_targets: str = Field(
+        "grid137", description="targets of the evaluation during learning: a plant target set or a (K, d) file"
+    )
 
     @field_validator("device")
     @classmethod

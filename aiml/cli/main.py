@@ -64,7 +64,17 @@ def _raw_config(config: Path | None, sets: list[str] | None, cli: dict[str, Any]
     return raw
 
 
-def _loop_with_progress(session: Any, quiet: bool) -> Any:
+def _evaluator(session: Any) -> Any:
+    """The ``--eval-every`` callback of a session's config, or ``None``; bad targets fail here, before any point."""
+    run = session.resolved.config.run
+    if not run.eval_every:
+        return None
+    from aiml.curve import EvaluateEvery
+
+    return EvaluateEvery(session, run.eval_targets, run.eval_every)
+
+
+def _loop_with_progress(session: Any, quiet: bool, evaluator: Any = None) -> Any:
     import signal
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -89,9 +99,21 @@ def _loop_with_progress(session: Any, quiet: bool) -> Any:
             TextColumn("{task.fields[status]}"),
             console=console, disable=quiet, transient=False,
         ) as progress:
-            budget = session.resolved.config.run.budget
-            callback = RichProgress(progress, budget, session.learner.n_rows, session.plugins.problem.x_units)
-            result = explore(session, [callback], stop)
+            run = session.resolved.config.run
+            units = session.plugins.problem.x_units
+            callbacks: list[Any] = [RichProgress(progress, run.budget, session.learner.n_rows, units)]
+            if evaluator is not None:
+                scale, unit = (1000.0, "mm") if units == "m" else (1.0, units)
+
+                def show(summary: dict[str, Any]) -> None:
+                    progress.console.print(
+                        f"n={summary['n_points']}: {summary['targets']} mean error "
+                        f"{summary['mean_error'] * scale:.2f} {unit} (estimate {summary['mean_estimate'] * scale:.2f}"
+                        f" {unit}), bound holds at {100 * summary['bound_holds_fraction']:.1f} %", highlight=False)
+
+                evaluator.on_result = show
+                callbacks.append(evaluator)
+            result = explore(session, callbacks, stop)
     finally:
         signal.signal(signal.SIGINT, previous)
     for warning in result.warnings:
@@ -111,6 +133,10 @@ def explore(
     config: Annotated[Path | None, typer.Option("--config", "-c", help="TOML config file")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a field: section.key=value")] = None,
     out: Annotated[Path | None, typer.Option(help="run file (run.out); default runs/<plant>-<time>.h5")] = None,
+    eval_every: Annotated[int | None, typer.Option(
+        help="evaluate on the plant every K points, held out from the data (run.eval_every)")] = None,
+    targets: Annotated[str | None, typer.Option(
+        help="targets of --eval-every: grid137 or a (K, d) file (run.eval_targets)")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Learn an inverse model of a plant by active exploration (thesis 5.5)."""
@@ -120,6 +146,7 @@ def explore(
     raw = _raw_config(config, set_, {
         "plant.name": plant, "forward.name": forward, "inverse.name": inverse, "explorer.name": explorer,
         "run.budget": budget, "run.seed": seed, "run.device": device, "run.out": str(out) if out else None,
+        "run.eval_every": eval_every, "run.eval_targets": targets,
     })
     resolved = resolve(raw)
     cfg = resolved.config
@@ -128,7 +155,13 @@ def explore(
         raise UsageError(f"run.out: {str(path)!r} already exists; choose another --out or `aiml resume` it")
     session = create(resolved, path)
     try:
-        result = _loop_with_progress(session, quiet)
+        evaluator = _evaluator(session)
+    except AimlError:
+        session.close()
+        path.unlink(missing_ok=True)
+        raise
+    try:
+        result = _loop_with_progress(session, quiet, evaluator)
     finally:
         session.close()
     state = "stopped early (resume with `aiml resume`)" if result.stopped_early else "finished"
@@ -147,7 +180,7 @@ def resume(
 
     session = reopen(run_file, writable=True, budget=budget)
     try:
-        result = _loop_with_progress(session, quiet)
+        result = _loop_with_progress(session, quiet, _evaluator(session))
     finally:
         session.close()
     _stderr_console().print(f"{'stopped early' if result.stopped_early else 'finished'}: {result.n_rows} points")
@@ -162,25 +195,17 @@ def evaluate(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object on stdout")] = False,
 ) -> None:
     """Reach targets with the learned inverse on the real plant; store and print the errors."""
-    import time
-
-    from aiml.evaluate import load_targets, reach, summarise
+    from aiml.curve import evaluate_and_store
+    from aiml.evaluate import load_targets
     from aiml.session import latest_run, reopen
 
     path = run_file if run_file is not None else latest_run()
     session = reopen(path, writable=True)
     try:
-        learner = session.learner
-        if learner.n_rows == 0:
+        if session.learner.n_rows == 0:
             raise UsageError(f"{str(path)!r} has no checkpoint yet: nothing learned to evaluate")
         name, target_array = load_targets(targets, session.plugins.plant, session.plugins.problem.d)
-        result = reach(session.plugins.plant, session.plugins.inverse, session.plugins.forward, target_array,
-                       learner.beta, session.resolved.config.run.device)
-        summary = summarise(result)
-        summary.update({"targets": name, "n_points": learner.n_rows, "run_file": str(path),
-                        "units": session.plugins.problem.x_units})
-        session.store.write_evaluation(f"{name}@{learner.n_rows}", result,
-                                       {"summary": summary, "time": time.strftime("%Y-%m-%dT%H:%M:%S")})
+        summary = evaluate_and_store(session, name, target_array, during_run=False)
     finally:
         session.close()
     if as_json:

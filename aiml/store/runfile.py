@@ -265,6 +265,15 @@ class RunFile:
     def evaluations(self) -> list[str]:
         return sorted(k for k in self.h5["evaluations"] if not k.startswith(TMP_PREFIX))
 
+    def evaluation_summary(self, name: str) -> dict[str, Any]:
+        """The summary statistics stored with evaluation ``name`` (see :func:`aiml.evaluate.summarise`)."""
+        return json.loads(self.h5["evaluations"][name].attrs["summary"])
+
+    def read_evaluation(self, name: str) -> dict[str, np.ndarray]:
+        """The per-target arrays of evaluation ``name``: targets, u, reached, error, estimate, ..."""
+        group = self.h5["evaluations"][name]
+        return {key: group[key][()] for key in group}
+
 
 def fsync_path(path: Path) -> None:
     """Force a file's contents to disk (used before reporting a run as finished)."""

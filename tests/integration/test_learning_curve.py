@@ -1,0 +1,81 @@
+"""Evaluation during learning (--eval-every): held out from the data, stored per n, survives resume."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from aiml.assemble import resolve
+from aiml.curve import EvaluateEvery, read_curve
+from aiml.session import create, explore, reopen
+from aiml.store.runfile import RunFile
+from tests.conftest import run_cli
+
+COLUMNS = ("u", "x", "target", "settled", "in_data", "phase")
+
+
+def _explore(raw, path, every=None):
+    session = create(resolve(raw), path)
+    try:
+        callbacks = [EvaluateEvery(session, "grid137", every)] if every else []
+        explore(session, callbacks)
+    finally:
+        session.close()
+
+
+def test_evaluation_is_held_out_and_stored_every_k_points(tmp_path, fast_raw):
+    fast_raw["run"]["budget"] = 12
+    _explore(fast_raw, tmp_path / "plain.h5")
+    _explore(fast_raw, tmp_path / "curve.h5", every=4)
+    with RunFile.open(tmp_path / "plain.h5") as plain, RunFile.open(tmp_path / "curve.h5") as curve:
+        a, b = plain.samples(), curve.samples()
+        for column in COLUMNS:  # the evaluation's reaches never enter the data
+            assert np.array_equal(a[column], b[column], equal_nan=True), column
+        assert curve.evaluations() == ["grid137@12", "grid137@4", "grid137@8"]
+        table = read_curve(curve, "grid137")
+        stored = curve.read_evaluation("grid137@8")
+    assert list(table["n"]) == [4, 8, 12]
+    assert stored["targets"].shape == (137, 2) and stored["error"].shape == (137,)
+    assert np.isclose(table["mean_error"][1], stored["error"].mean())
+    assert np.all((table["bound_holds_fraction"] >= 0) & (table["bound_holds_fraction"] <= 1))
+
+
+def test_the_curve_is_completed_on_resume_and_matches_an_uninterrupted_run(tmp_path, fast_raw):
+    fast_raw["run"]["budget"] = 12
+    _explore(fast_raw, tmp_path / "full.h5", every=4)
+    fast_raw["run"]["budget"] = 6
+    _explore(fast_raw, tmp_path / "half.h5", every=4)
+    session = reopen(tmp_path / "half.h5", writable=True, budget=12)
+    try:
+        explore(session, [EvaluateEvery(session, "grid137", 4)])
+    finally:
+        session.close()
+    with RunFile.open(tmp_path / "full.h5") as full, RunFile.open(tmp_path / "half.h5") as half:
+        a, b = read_curve(full), read_curve(half)
+    assert list(b["n"]) == [4, 8, 12]
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+
+
+def test_cli_eval_every_maps_to_the_config_and_prints_the_curve(tmp_path):
+    out = tmp_path / "run.h5"
+    proc = run_cli("explore", "--plant", "planar-arm", "--budget", "10", "--eval-every", "5", "--targets", "grid137",
+                   "--set", "method.n_noisy=4", "--set", "method.integral_grid=12", "--set", "method.explore_grid=30",
+                   "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert "n=5: grid137 mean error" in proc.stderr and "n=10: grid137 mean error" in proc.stderr
+    with RunFile.open(out) as run:
+        assert run.config["run"]["eval_every"] == 5
+        assert list(read_curve(run)["n"]) == [5, 10]
+    proc = run_cli("evaluate", str(out), "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["during_run"] is False
+
+
+def test_eval_every_with_unknown_targets_is_a_usage_error(tmp_path):
+    proc = run_cli("explore", "--plant", "planar-arm", "--budget", "4", "--eval-every", "2", "--targets", "nowhere",
+                   "--out", str(tmp_path / "x.h5"), "--quiet")
+    assert proc.returncode == 2
+    assert "nowhere" in proc.stderr and "grid137" in proc.stderr
+    assert not (tmp_path / "x.h5").exists()
