@@ -22,17 +22,24 @@ CURVE_FIELDS = ("mean_error", "std_error", "median_error", "max_error", "mean_es
                 "bound_holds_fraction", "settled_fraction")
 
 
-def evaluate_and_store(session: Any, target_name: str, targets: np.ndarray, during_run: bool) -> dict[str, Any]:
-    """Reach ``targets`` ``(K, d)`` with the session's current inverse; store and return the summary."""
+def evaluate_session(
+    session: Any, target_name: str, targets: np.ndarray, during_run: bool
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Reach ``targets`` ``(K, d)`` with the session's current inverse: per-target arrays and the record's attrs."""
     learner, plugins = session.learner, session.plugins
     result = reach(plugins.plant, plugins.inverse, plugins.forward, targets, learner.beta,
                    session.resolved.config.run.device)
     summary = summarise(result)
     summary.update({"targets": target_name, "n_points": learner.n_rows, "run_file": str(session.store.path),
                     "units": plugins.problem.x_units, "during_run": during_run})
-    session.store.write_evaluation(f"{target_name}@{learner.n_rows}", result,
-                                   {"summary": summary, "time": time.strftime("%Y-%m-%dT%H:%M:%S")})
-    return summary
+    return result, {"summary": summary, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
+
+
+def evaluate_and_store(session: Any, target_name: str, targets: np.ndarray, during_run: bool) -> dict[str, Any]:
+    """:func:`evaluate_session`, stored as ``evaluations/<target_name>@<n>`` in the session's (writable) file."""
+    result, attrs = evaluate_session(session, target_name, targets, during_run)
+    session.store.write_evaluation(f"{target_name}@{session.learner.n_rows}", result, attrs)
+    return attrs["summary"]
 
 
 class EvaluateEvery:

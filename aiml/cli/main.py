@@ -228,6 +228,40 @@ def evaluate(
     console.print(table)
 
 
+# ---------------------------------------------------------------------- report
+@app.command()
+def report(
+    run_file: Annotated[Path | None, typer.Argument(help="run file (default: the newest under runs/)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output folder (default: <run file without .h5>-report)")] = None,
+    targets: Annotated[str, typer.Option(help="plant target set (grid137) or a (K, d) .npy/.csv")] = "grid137",
+    snapshots: Annotated[int, typer.Option(min=1, max=24, help="panels of the exploration figure (6.2)")] = 8,
+    grid: Annotated[int, typer.Option(min=20, max=400, help="map resolution (points per axis)")] = 120,
+    curve: Annotated[bool, typer.Option(
+        help="without --eval-every data, evaluate the kept checkpoints on the plant for the learning curve")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
+) -> None:
+    """Figures of thesis chapter 6 for one run (PNG) and an index.html that shows them."""
+    from aiml.report import build_report
+    from aiml.session import latest_run
+
+    path = run_file if run_file is not None else latest_run()
+    if not path.is_file():
+        raise UsageError(f"run file {str(path)!r} does not exist")
+    folder = out if out is not None else path.with_name(path.stem + "-report")
+    console = _stderr_console()
+    with console.status("report") as status:
+        result = build_report(path, folder, targets=targets, snapshots=snapshots, grid=grid,
+                              curve_from_checkpoints=curve, log=lambda message: status.update(message))
+    for note in result.notes:
+        console.print(f"[yellow]note: {note}[/]")
+    if as_json:
+        _print_json({**result.summary, "index": str(result.index),
+                     "figures": {k: str(v) for k, v in result.figures.items()}})
+        return
+    console.print(f"{len(result.figures)} figures in {folder}")
+    print(result.index)
+
+
 # ---------------------------------------------------------------------- plugins
 @plugins_app.command("list")
 def plugins_list(as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False) -> None:
