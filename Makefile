@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install quickstart test test-slow lint bench example results sim-arm-data sim-arm-study clean
+.PHONY: install quickstart test browser test-slow lint bench example results sim-arm-data sim-arm-study clean
 
 install: $(STAMP)
 
@@ -21,9 +21,15 @@ quickstart: install
 	$(BIN)/aiml explore --plant planar-arm --budget 150
 	$(BIN)/aiml evaluate --targets grid137
 
-# The README's second command: the default test suite (slow tests excluded).
-test: install
+# The README's second command: the default test suite (slow tests excluded). Headless Chromium (Debian's
+# `chromium`) renders the report page in one test; without it that test is skipped with a message.
+test: install browser
 	$(BIN)/python -m pytest -q tests examples/aiml-example-plugin/tests
+
+browser:
+	@command -v chromium >/dev/null 2>&1 || apt-get install -y -q chromium >/dev/null 2>&1 \
+		|| (apt-get update -q >/dev/null 2>&1 && apt-get install -y -q chromium >/dev/null 2>&1) \
+		|| echo "chromium could not be installed: the report's browser test will be skipped"
 
 test-slow: install
 	$(BIN)/python -m pytest -q -m slow tests
