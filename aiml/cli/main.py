@@ -262,6 +262,54 @@ def report(
     print(result.index)
 
 
+# ---------------------------------------------------------------------- summarize
+@app.command()
+def summarize(
+    run_files: Annotated[list[str], typer.Argument(help="run files or quoted globs ('runs/sim-arm-*.h5')")],
+    targets: Annotated[str, typer.Option(help="target set whose evaluations to summarise")] = "grid137",
+    out: Annotated[Path | None, typer.Option(help="write the summary as JSON to this file")] = None,
+    plot: Annotated[Path | None, typer.Option(help="draw the curve (mean +- std over runs) to this PNG")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
+) -> None:
+    """Mean +- std over runs (seeds) of the final reaching error and of the learning curve."""
+    from aiml import summary as summary_module
+
+    data = summary_module.summarize(summary_module.expand(run_files), targets)
+    if out is not None:
+        out.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    if plot is not None and data["curve"]["n"]:
+        summary_module.plot(data, plot)
+    if as_json:
+        _print_json(data)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    scale, unit = (1000.0, "mm") if data["units"] == "m" else (1.0, data["units"])
+    table = Table(title=f"{data['targets']}: {data['n_runs']} runs")
+    table.add_column("statistic")
+    table.add_column("mean +- std over runs", justify="right")
+    for key, stats in data["final"].items():
+        if key.endswith("fraction"):
+            table.add_row(key.replace("_", " "), f"{100 * stats['mean']:.1f} +- {100 * stats['std']:.1f} %")
+        else:
+            table.add_row(f"{key.replace('_', ' ')} ({unit})",
+                          f"{stats['mean'] * scale:.3f} +- {stats['std'] * scale:.3f}")
+    console = Console()
+    console.print(table)
+    curve = data["curve"]
+    if curve["n"]:
+        rows = Table(title="learning curve (n common to all runs)")
+        for name in ("n", f"mean error ({unit})", f"mean estimate ({unit})", "bound holds"):
+            rows.add_column(name, justify="right")
+        for i, n in enumerate(curve["n"]):
+            rows.add_row(str(n), f"{curve['mean_error']['mean'][i] * scale:.3f} +- "
+                         f"{curve['mean_error']['std'][i] * scale:.3f}",
+                         f"{curve['mean_estimate']['mean'][i] * scale:.3f}",
+                         f"{100 * curve['bound_holds_fraction']['mean'][i]:.1f} %")
+        console.print(rows)
+
+
 # ---------------------------------------------------------------------- plugins
 @plugins_app.command("list")
 def plugins_list(as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False) -> None:

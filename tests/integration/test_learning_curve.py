@@ -79,3 +79,35 @@ def test_eval_every_with_unknown_targets_is_a_usage_error(tmp_path):
     assert proc.returncode == 2
     assert "nowhere" in proc.stderr and "grid137" in proc.stderr
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_summarize_gives_mean_and_std_over_seeds(tmp_path, fast_raw):
+    fast_raw["run"]["budget"] = 8
+    paths = []
+    for seed in (0, 1, 2):
+        fast_raw["run"]["seed"] = seed
+        paths.append(tmp_path / f"seed{seed}.h5")
+        _explore(fast_raw, paths[-1], every=4)
+    finals = []
+    for path in paths:
+        with RunFile.open(path) as store:
+            finals.append(store.evaluation_summary("grid137@8")["mean_error"])
+    proc = run_cli("summarize", str(tmp_path / "seed*.h5"), "--json", "--out", str(tmp_path / "s.json"),
+                   "--plot", str(tmp_path / "s.png"))
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["n_runs"] == 3 and data["curve"]["n"] == [4, 8]
+    assert np.isclose(data["final"]["mean_error"]["mean"], np.mean(finals))
+    assert np.isclose(data["final"]["mean_error"]["std"], np.std(finals))
+    assert np.isclose(data["curve"]["mean_error"]["mean"][1], np.mean(finals))
+    assert json.loads((tmp_path / "s.json").read_text()) == data
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_summarize_refuses_runs_without_evaluations(tmp_path, fast_raw):
+    fast_raw["run"]["budget"] = 4
+    _explore(fast_raw, tmp_path / "bare.h5")
+    proc = run_cli("summarize", str(tmp_path / "bare.h5"))
+    assert proc.returncode == 2 and "aiml evaluate" in proc.stderr
+    proc = run_cli("summarize", str(tmp_path / "none*.h5"))
+    assert proc.returncode == 2 and "no run file matches" in proc.stderr

@@ -1,0 +1,108 @@
+"""``aiml summarize RUN1.h5 RUN2.h5 ...``: mean +- std over runs (seeds) of the final error and the curve.
+
+Each run contributes its evaluation on ``targets`` at its last point (made by ``aiml evaluate``,
+``aiml report`` or ``--eval-every``) and its learning curve; the summary is over runs, as the
+thesis reports its results (five seeds, e.g. 1.50 +- 0.42 mm).
+"""
+
+from __future__ import annotations
+
+import glob
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aiml.curve import read_curve
+from aiml.errors import UsageError
+
+FINAL_FIELDS = ("mean_error", "median_error", "max_error", "mean_estimate", "bound_holds_fraction")
+
+
+def expand(patterns: list[str]) -> list[Path]:
+    """Paths from arguments that may be globs (quoted ``'runs/*.h5'``); sorted, duplicates removed."""
+    paths: list[Path] = []
+    for pattern in patterns:
+        matches = sorted(glob.glob(pattern)) if any(ch in pattern for ch in "*?[") else [pattern]
+        if not matches:
+            raise UsageError(f"no run file matches {pattern!r}")
+        paths += [Path(m) for m in matches]
+    unique = list(dict.fromkeys(paths))
+    for path in unique:
+        if not path.is_file():
+            raise UsageError(f"run file {str(path)!r} does not exist")
+    return unique
+
+
+def run_record(path: Path, targets: str) -> dict[str, Any]:
+    """The final evaluation and the learning curve of one run file."""
+    from aiml.store.runfile import RunFile
+
+    with RunFile.open(path) as store:
+        names = [n for n in store.evaluations() if n.startswith(f"{targets}@") and n.split("@")[1].isdigit()]
+        if not names:
+            raise UsageError(f"{str(path)!r} has no evaluation on {targets!r}: run "
+                             f"`aiml evaluate {path} --targets {targets}` first")
+        last = max(names, key=lambda n: int(n.split("@")[1]))
+        summary = store.evaluation_summary(last)
+        curve = read_curve(store, targets)
+        seed = store.config["run"]["seed"]
+        plant = store.config["plant"]["name"]
+        explorer = store.config["explorer"]["name"]
+    return {"path": str(path), "seed": seed, "plant": plant, "explorer": explorer, "n_points": summary["n_points"],
+            "units": summary["units"], "final": {k: float(summary[k]) for k in FINAL_FIELDS}, "curve": curve}
+
+
+def summarize(paths: list[Path], targets: str = "grid137") -> dict[str, Any]:
+    """Mean and std over runs of each final statistic, and of the curve at the n all runs share."""
+    records = [run_record(p, targets) for p in paths]
+    plants = {r["plant"] for r in records}
+    if len(plants) > 1:
+        raise UsageError(f"the runs are of different plants {sorted(plants)}: summarise runs of one plant")
+    units = {r["units"] for r in records}
+    if len(units) > 1:
+        raise UsageError(f"the runs have different outcome units {sorted(units)}: summarise like with like")
+    final = {}
+    for key in FINAL_FIELDS:
+        values = np.array([r["final"][key] for r in records])
+        final[key] = {"mean": float(values.mean()), "std": float(values.std()), "values": values.tolist()}
+    common = sorted(set.intersection(*(set(r["curve"]["n"].tolist()) for r in records))) if records else []
+    curve: dict[str, Any] = {"n": common}
+    for key in ("mean_error", "mean_estimate", "bound_holds_fraction"):
+        table = np.array([[r["curve"][key][list(r["curve"]["n"]).index(n)] for n in common] for r in records])
+        table = table.reshape(len(records), len(common))
+        curve[key] = {"mean": table.mean(0).tolist(), "std": table.std(0).tolist()}
+    return {
+        "targets": targets, "units": units.pop() if units else "", "n_runs": len(records),
+        "runs": [{k: v for k, v in r.items() if k != "curve"} for r in records],
+        "final": final, "curve": curve,
+    }
+
+
+def plot(summary: dict[str, Any], path: Path) -> Path:
+    """Mean +- std over runs of the mean reaching error and estimate against n."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from aiml.report.figures import error_scale
+
+    scale, unit = error_scale(summary["units"])
+    curve = summary["curve"]
+    n = np.asarray(curve["n"])
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for key, label, style in (("mean_error", "mean reaching error", "o-"), ("mean_estimate", "mean estimate", "s--")):
+        mean = np.asarray(curve[key]["mean"]) * scale
+        std = np.asarray(curve[key]["std"]) * scale
+        ax.plot(n, mean, style, label=f"{label} (mean over {summary['n_runs']} runs)")
+        ax.fill_between(n, np.maximum(mean - std, 1e-6), mean + std, alpha=0.2)
+    ax.set_yscale("log")
+    ax.set_xlabel("data points n")
+    ax.set_ylabel(f"{summary['targets']} error ({unit}), +- 1 std over runs")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
