@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from aiml.types import Box, FloatArray, Outcome
+from aiml.types import Box, FloatArray, Outcome, Trajectory
 
 if TYPE_CHECKING:  # torch is heavy: only for type checkers
     import torch
@@ -133,6 +133,19 @@ class KnowsTrueReachableSet(Protocol):
 
     def distance_to_reachable(self, x: FloatArray) -> FloatArray:
         """Distance ``(N,)`` from each row of ``x`` to ``X`` (0 inside), an upper bound."""
+        ...
+
+
+@runtime_checkable
+class RecordsTrajectories(Protocol):
+    """Optional plant capability: the motion between equilibria, for the reaching experiments (6.5, 6.6)."""
+
+    def trajectory(self, u: FloatArray, start: FloatArray) -> Trajectory:
+        """Bring the plant to the equilibrium of command ``start`` ``(m,)``, then switch to ``u`` ``(m,)``.
+
+        Returns the motion after the switch until the new equilibrium (or the plant's time limit).
+        Does not change where the next :meth:`Plant.apply` starts.
+        """
         ...
 
 

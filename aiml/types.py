@@ -106,3 +106,18 @@ class Outcome:
     settled: bool = True
     time_s: float = 0.0
     extras: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Trajectory:
+    """The motion of a plant after a command switch (thesis 6.5, 6.6), from one equilibrium to the next.
+
+    Attributes:
+        t: times ``(T,)`` (s) from the switch, increasing, starting at 0.
+        x: outcome coordinates ``(T, d)`` along the way (plant units), ``x[0]`` the start equilibrium.
+        outcome: the equilibrium finally reached (as :meth:`Plant.apply` would report it).
+    """
+
+    t: FloatArray
+    x: FloatArray
+    outcome: Outcome

@@ -310,6 +310,57 @@ def summarize(
         console.print(rows)
 
 
+# ---------------------------------------------------------------------- experiment
+def _floats(text: str | None, name: str) -> list[float] | None:
+    if text is None:
+        return None
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{name}: expected comma-separated numbers, got {text!r}") from None
+
+
+@app.command()
+def experiment(
+    name: Annotated[str, typer.Argument(help="out-of-center, attractor or reachable-forward")],
+    run_file: Annotated[Path | None, typer.Argument(help="run file (default: the newest under runs/)")] = None,
+    out: Annotated[Path | None, typer.Option(help="figure folder (default: <run file without .h5>-<name>)")] = None,
+    at: Annotated[str | None, typer.Option(
+        help="learner state(s) to use: kept checkpoints n, comma-separated (default: the latest)")] = None,
+    centre: Annotated[str | None, typer.Option(help="out-of-center: start position x,y (plant units)")] = None,
+    size: Annotated[float | None, typer.Option(help="out-of-center: side of the target square (plant units)")] = None,
+    points_per_dim: Annotated[int, typer.Option(
+        min=2, max=200, help="reachable-forward: grid points per input (thesis: 25)")] = 25,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
+) -> None:
+    """The motor-control experiments of thesis chapter 6; results go into the run file, figures into --out."""
+    from aiml.experiments import NAMES, run_experiment
+    from aiml.session import latest_run
+
+    if name not in NAMES:
+        raise UsageError(f"unknown experiment {name!r}; choose one of: {', '.join(NAMES)}")
+    path = run_file if run_file is not None else latest_run()
+    folder = out if out is not None else path.with_name(f"{path.stem}-{name}")
+    stages = [int(v) for v in _floats(at, "--at")] if at else None
+    console = _stderr_console()
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), console=console, disable=as_json) as progress:
+        task = progress.add_task(name, total=1.0)
+        result = run_experiment(
+            name, path, folder, at=stages, centre=_floats(centre, "--centre"), size=size,
+            points_per_dim=points_per_dim, log=lambda message: progress.update(task, description=message),
+            progress=lambda fraction: progress.update(task, completed=fraction))
+        progress.update(task, completed=1.0, description=name)
+    if as_json:
+        _print_json({**result.summary, "figures": {k: str(v) for k, v in result.figures.items()}})
+        return
+    console.print_json(data=_rounded(result.summary))
+    console.print(f"{len(result.figures)} figures in {folder}")
+    print(folder)
+
+
 # ---------------------------------------------------------------------- plugins
 @plugins_app.command("list")
 def plugins_list(as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False) -> None:

@@ -265,6 +265,46 @@ class RunFile:
     def evaluations(self) -> list[str]:
         return sorted(k for k in self.h5["evaluations"] if not k.startswith(TMP_PREFIX))
 
+    def write_experiment(self, name: str, arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> None:
+        """Store (or replace, atomically) the results of experiment ``name`` under ``experiments/<name>``.
+
+        Keys of ``arrays`` may contain ``/`` for sub-groups (one per trajectory, say); dict and list
+        attributes are stored as JSON.
+        """
+        group = self.h5.require_group("experiments")
+        tmp = TMP_PREFIX + name
+        if tmp in group:
+            del group[tmp]
+        g = group.create_group(tmp)
+        for key, value in arrays.items():
+            g.create_dataset(key, data=np.asarray(value))
+        for key, value in attrs.items():
+            g.attrs[key] = json.dumps(value) if isinstance(value, dict | list | tuple) else value
+        self.h5.flush()
+        if name in group:
+            del group[name]
+        group.move(tmp, name)
+        self.h5.flush()
+
+    def experiments(self) -> list[str]:
+        """Names of the stored experiments (``experiments/`` is absent in files that never ran one)."""
+        if "experiments" not in self.h5:
+            return []
+        return sorted(k for k in self.h5["experiments"] if not k.startswith(TMP_PREFIX))
+
+    def read_experiment(self, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Arrays (keys with ``/`` for sub-groups) and attributes of experiment ``name``."""
+        group = self.h5["experiments"][name]
+        arrays: dict[str, np.ndarray] = {}
+        group.visititems(lambda key, obj: arrays.__setitem__(key, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+        attrs = {}
+        for key, value in group.attrs.items():
+            try:
+                attrs[key] = json.loads(value) if isinstance(value, str) else value
+            except json.JSONDecodeError:
+                attrs[key] = value
+        return arrays, attrs
+
     def evaluation_summary(self, name: str) -> dict[str, Any]:
         """The summary statistics stored with evaluation ``name`` (see :func:`aiml.evaluate.summarise`)."""
         return json.loads(self.h5["evaluations"][name].attrs["summary"])

@@ -20,7 +20,7 @@ from pydantic import Field
 
 from aiml.errors import PlantError, UsageError
 from aiml.protocols import PluginContext
-from aiml.types import Box, FloatArray, Outcome
+from aiml.types import Box, FloatArray, Outcome, Trajectory
 from aiml_std.plants.reachable_raster import ReachableRaster
 from aiml_std.plants.sim_arm.params import ArmParams
 from aiml_std.plants.sim_arm.simulate import U0, SimResult, SimSettings, hand_position, rest_state, simulate_many
@@ -36,6 +36,16 @@ HAND_BOX = Box((-0.2, -0.75), (0.75, 0.35))
 JOINT_BOX = Box((-0.65, -0.1), (1.7, 2.8))
 #: The shipped raster of the true reachable set (hand outcome, default parameters).
 DATA_FILE = Path(__file__).resolve().parents[2] / "data" / "sim_arm_reachable.npz"
+#: Geometry of the reaching experiments (m): the thesis's out-of-center square (6.17: start pi(0.4, -0.2),
+#: a 20 cm square), and 4 attractor targets (middle, top, right, bottom) with 6 start positions spread over
+#: the part of the workspace the default exploration covers (thesis 6.28 gives them only as a figure).
+HAND_EXPERIMENTS: dict[str, dict[str, Any]] = {
+    "out-of-center": {"centre": (0.4, -0.2), "size": 0.2},
+    "attractor": {
+        "targets": ((0.45, -0.2), (0.45, 0.1), (0.6, -0.1), (0.45, -0.45)),
+        "starts": ((0.4, -0.5), (0.55, -0.45), (0.62, -0.25), (0.55, 0.1), (0.4, 0.15), (0.38, -0.2)),
+    },
+}
 #: Chunks per worker in :meth:`SimArm.apply_batch` (load balance vs. per-task overhead).
 CHUNKS_PER_WORKER = 4
 
@@ -109,6 +119,7 @@ class SimArm:
         self.antagonistic_pairs: tuple[tuple[int, int], ...] = ((0, 1), (2, 3), (4, 5))
         self.x_units = "m" if config.outcome == "hand" else "rad"
         self.bounding_box = HAND_BOX if config.outcome == "hand" else JOINT_BOX
+        self.experiment_defaults = HAND_EXPERIMENTS if config.outcome == "hand" else {}
         self.workers = config.workers or os.cpu_count() or 1
         try:
             self.rest = rest_state(self.params)
@@ -179,6 +190,22 @@ class SimArm:
             futures = [pool.submit(simulate_many, c, self.rest, self.params, self.settings) for c in chunks]
             results = [r for f in futures for r in f.result()]
         return [self._outcome(r) for r in results]
+
+    def trajectory(self, u: FloatArray, start: FloatArray) -> Trajectory:
+        """Settle under ``start`` (from the rest state), then hold ``u``: the motion to the new equilibrium.
+
+        ``x`` along the way is the hand position (m) or the joint angles (rad), as the outcome; every
+        solver step is kept (the steps are not uniform in time). :attr:`state` is not changed.
+        """
+        first = self._check_commands(start, batch=False)
+        command = self._check_commands(u, batch=False)
+        begin = simulate_one(first, self.rest, self.params, self.settings)
+        recorded = self.settings.model_copy(update={"record_trajectory": True})
+        res = simulate_one(command, begin.y, self.params, recorded)
+        out = self._outcome(res)
+        q = res.states[:, 0:2]
+        x = hand_position(q, self.params) if self.config.outcome == "hand" else q
+        return Trajectory(t=np.asarray(res.times, dtype=np.float64), x=np.asarray(x, dtype=np.float64), outcome=out)
 
     def _get_pool(self) -> ProcessPoolExecutor:
         if self._pool is None:
