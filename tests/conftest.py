@@ -26,3 +26,25 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subpro
     env.pop("AIML_DEBUG", None)
     return subprocess.run([sys.executable, "-m", "aiml.cli.main", *args], capture_output=True, text=True,
                           cwd=cwd, env=env, timeout=timeout)
+
+
+SHORT_SIM_ARM = {"plant": {"name": "sim-arm", "workers": 2},
+                 "method": {"n_noisy": 6, "integral_grid": 15, "explore_grid": 40, "epochs": 15},
+                 "run": {"budget": 30, "seed": 0, "snapshot_every": 10}}
+
+
+@pytest.fixture(scope="session")
+def sim_arm_run(tmp_path_factory):
+    """A 30-point sim-arm run (checkpoints kept at 10, 20, 30); copy it before writing to it."""
+    import copy
+
+    from aiml.assemble import resolve
+    from aiml.session import create, explore
+
+    path = tmp_path_factory.mktemp("sim-arm-run") / "run.h5"
+    session = create(resolve(copy.deepcopy(SHORT_SIM_ARM)), path)
+    try:
+        explore(session)
+    finally:
+        session.close()
+    return path

@@ -331,6 +331,8 @@ def experiment(
     size: Annotated[float | None, typer.Option(help="out-of-center: side of the target square (plant units)")] = None,
     points_per_dim: Annotated[int, typer.Option(
         min=2, max=200, help="reachable-forward: grid points per input (thesis: 25)")] = 25,
+    c: Annotated[float | None, typer.Option(
+        "--c", help="reachable-forward: error certainty c (plant units; default: the run's method.c)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
 ) -> None:
     """The motor-control experiments of thesis chapter 6; results go into the run file, figures into --out."""
@@ -350,7 +352,7 @@ def experiment(
         task = progress.add_task(name, total=1.0)
         result = run_experiment(
             name, path, folder, at=stages, centre=_floats(centre, "--centre"), size=size,
-            points_per_dim=points_per_dim, log=lambda message: progress.update(task, description=message),
+            points_per_dim=points_per_dim, c=c, log=lambda message: progress.update(task, description=message),
             progress=lambda fraction: progress.update(task, completed=fraction))
         progress.update(task, completed=1.0, description=name)
     if as_json:

@@ -127,7 +127,7 @@ class ForwardSweep:
 
 
 def reachable_forward(path: Path, out: Path, at: list[int] | None = None, points_per_dim: int = 25,
-                      grid: int = 120, log: Callable[[str], None] = lambda m: None,
+                      grid: int = 120, c: float | None = None, log: Callable[[str], None] = lambda m: None,
                       progress: Callable[[float], None] = lambda f: None, **_: Any) -> ExperimentResult:
     """Sweep ``U`` on ``points_per_dim^m`` commands and compare ``X_c^U`` with ``X_c`` and ``X`` on an x grid."""
     import resource
@@ -144,19 +144,24 @@ def reachable_forward(path: Path, out: Path, at: list[int] | None = None, points
         learner, plugins = session.learner, session.plugins
         problem = plugins.problem
         beta = beta_vector(learner.beta, problem.d)
-        sweep = ForwardSweep(plugins.forward, problem.limits, beta, float(learner.method.c), points_per_dim,
+        certainty = float(c if c is not None else learner.method.c)
+        if certainty <= 0:
+            raise UsageError(f"--c must be positive, got {certainty}")
+        sweep = ForwardSweep(plugins.forward, problem.limits, beta, certainty, points_per_dim,
                              session.resolved.config.run.device)
         log(f"sweeping {points_per_dim}^{problem.m} = {float(points_per_dim) ** problem.m:.3g} commands")
         start = time.perf_counter()
         u, x, q, stats = sweep.run(progress)
         seconds = time.perf_counter() - start
         maps = state_maps(session, grid) if problem.d == 2 else None
+        if maps is not None:
+            maps.c = certainty
         n = learner.n_rows
     finally:
         session.close()
     stats.update({"seconds": seconds, "n": n, "points_per_dim": points_per_dim, "m": problem.m,
                   "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2,
-                  "units": problem.x_units, "c": float(learner.method.c)})
+                  "units": problem.x_units, "c": certainty})
     arrays: dict[str, np.ndarray] = {"u": u[:KEEP_POINTS], "x": x[:KEEP_POINTS], "certainty": q[:KEEP_POINTS]}
     drawn: dict[str, Path] = {}
     if maps is not None:

@@ -40,7 +40,7 @@ def test_sweep_equals_the_full_grid():
     model, problem = _model()
     beta, c, points = np.array([2.0, 2.0]), 0.2, 11
     sweep = ForwardSweep(model, problem.limits, beta, c, points)
-    u, x, q, stats = sweep.run()
+    u, x, _, stats = sweep.run()
     axis = np.linspace(0, 1, points)
     grid = np.array(list(itertools.product(axis, repeat=3)))
     with torch.no_grad():

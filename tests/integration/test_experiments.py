@@ -1,0 +1,82 @@
+"""The experiments of thesis chapter 6 on a short sim-arm run: their physics, storage and figures."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from aiml.experiments import run_experiment
+from aiml.store.runfile import RunFile
+from tests.conftest import run_cli
+
+
+@pytest.fixture
+def run(sim_arm_run, tmp_path):
+    path = tmp_path / "run.h5"
+    shutil.copy(sim_arm_run, path)
+    return path
+
+
+def _pngs(figures):
+    for path in figures.values():
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000, path
+
+
+def test_attractor_every_start_ends_at_the_same_equilibrium(run, tmp_path):
+    result = run_experiment("attractor", run, tmp_path / "figs")
+    summary = result.summary
+    assert summary["all_settled"]
+    assert summary["max_end_spread"] < 1e-4  # 0.1 mm: the attractor property (3.5, 6.6)
+    assert all(0.2 < t < 6.0 for row in summary["settle_time_s"] for t in row)  # it moved, then settled
+    with RunFile.open(run) as store:
+        arrays, attrs = store.read_experiment("attractor")
+    ends, targets = arrays["ends"], arrays["targets"]
+    assert ends.shape == (4, 6, 2) and targets.shape == (4, 2)
+    for j in range(4):
+        for k in range(6):
+            x = arrays[f"target_{j + 1}/start_{k + 1}/x"]
+            t = arrays[f"target_{j + 1}/start_{k + 1}/t"]
+            assert np.all(np.diff(t) > 0) and t[0] == 0.0
+            assert np.linalg.norm(x[-1] - ends[j, k]) < 2e-3  # the path ends where the equilibrium is
+    assert attrs["summary"]["max_end_spread"] == summary["max_end_spread"]
+    _pngs(result.figures)
+
+
+def test_out_of_center_reaches_from_one_start_at_several_stages(run, tmp_path):
+    result = run_experiment("out-of-center", run, tmp_path / "figs", at=[10, 30])
+    summary = result.summary
+    assert [s["n"] for s in summary["stages"]] == [10, 30] and summary["reaches"] == 16
+    with RunFile.open(run) as store:
+        arrays, _ = store.read_experiment("out-of-center")
+    targets, reached = arrays["n000030/targets"], arrays["n000030/reached"]
+    assert np.allclose(np.ptp(targets, axis=0), 0.2)  # the thesis's 20 cm square around (0.4, -0.2)
+    assert np.allclose(targets.mean(axis=0), (0.4, -0.2))
+    starts = [arrays[f"n000030/trajectory_{k}/x"][0] for k in range(1, 9)]
+    assert np.ptp(np.stack(starts), axis=0).max() < 1e-9  # every reach starts at the same equilibrium
+    for k in range(1, 9):
+        x = arrays[f"n000030/trajectory_{k}/x"]
+        assert np.linalg.norm(x[-1] - reached[k - 1]) < 2e-3
+        assert np.max(np.linalg.norm(np.diff(x, axis=0), axis=1)) < 0.05  # a continuous motion, no jumps
+    error = arrays["n000030/error"]
+    assert np.allclose(error, np.linalg.norm(reached - targets, axis=1))
+    _pngs(result.figures)
+
+
+def test_reachable_forward_sweeps_u_and_stays_within_c_of_the_true_set(run, tmp_path):
+    proc = run_cli("experiment", "reachable-forward", str(run), "--points-per-dim", "9", "--c", "0.5", "--out",
+                   str(tmp_path / "figs"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["grid_points"] == 9**6 and summary["certain_points"] > 0
+    assert summary["xcu_cells_farther_than_c_from_true_set"] == 0  # Prop. 5.32 when the bound holds
+    assert summary["evaluations"] < summary["grid_points"]
+
+
+def test_unknown_experiment_and_bad_stage_are_usage_errors(run):
+    proc = run_cli("experiment", "nothing", str(run))
+    assert proc.returncode == 2 and "out-of-center" in proc.stderr
+    proc = run_cli("experiment", "out-of-center", str(run), "--at", "15")
+    assert proc.returncode == 2 and "kept" in proc.stderr
