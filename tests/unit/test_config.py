@@ -68,3 +68,17 @@ def test_resolved_config_round_trips():
     resolved = resolve({"plant": {"name": "planar-arm"}, "method": {"beta": [1.0, 2.0]}})
     again = resolve(resolved.as_dict(), apply_plant_defaults=False)
     assert again.as_dict() == resolved.as_dict()
+
+
+def test_examples_sim_arm_toml_spells_out_the_built_in_defaults():
+    from pathlib import Path
+
+    from aiml.assemble import resolve
+    from aiml.config import load_toml
+
+    root = Path(__file__).resolve().parents[2]
+    spelled = resolve(load_toml(root / "examples" / "sim-arm.toml")).as_dict()
+    built_in = resolve({"plant": {"name": "sim-arm"}}).as_dict()
+    for section in ("method", "forward", "inverse", "explorer", "plant"):
+        assert spelled[section] == built_in[section], section
+    assert spelled["run"]["budget"] == 1200

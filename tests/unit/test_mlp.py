@@ -1,0 +1,34 @@
+"""The ``mlp`` inverse: limits respected, and its start at the plant's u0 (so the bootstrap explores there)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from aiml.protocols import PluginContext, Problem
+from aiml.types import Box
+from aiml_std.inverse.mlp import MLPInverse
+
+U0 = (0.22, 0.05, 0.12, 0.05, 0.15, 0.12)  # sim-arm's, thesis 6.1
+PROBLEM = Problem(limits=Box.unit(6), bounding_box=Box((-0.2, -0.75), (0.75, 0.35)), u0=U0)
+
+
+def _outputs(initial_output: str, seed: int = 0) -> np.ndarray:
+    net = MLPInverse(MLPInverse.Config(initial_output=initial_output), PluginContext(
+        rng=np.random.default_rng(seed), torch_seed=seed, problem=PROBLEM))
+    x = torch.as_tensor(PROBLEM.bounding_box.grid(20))
+    with torch.no_grad():
+        return net.predict(x).numpy()
+
+
+def test_untrained_inverse_outputs_u0_everywhere_in_the_box():
+    for seed in range(3):
+        u = _outputs("u0", seed)
+        assert np.max(np.abs(u - np.asarray(U0))) < 0.06  # within a third of sim-arm's length-scale 0.2
+        assert np.all((u > 0) & (u < 1))
+
+
+def test_default_initialisation_outputs_the_centre_of_the_limits_instead():
+    u = _outputs("centre")
+    assert np.max(np.abs(u - 0.5)) < 0.2
+    assert np.min(np.linalg.norm(u - np.asarray(U0), axis=1)) > 0.5  # ~2.5 length-scales from u0 on sim-arm
