@@ -200,18 +200,17 @@ def error_histogram(evaluation: dict[str, np.ndarray], units: str, out: Path) ->
 
 
 def learning_curve(curve: dict[str, np.ndarray], units: str, out: Path, target_name: str) -> Path:
-    """Thesis 6.15/6.16: mean reaching error (+- std) and mean error estimate against n."""
+    """Thesis 6.15/6.16: mean and median reaching error and the mean error estimate against n (log scale)."""
     scale, unit = error_scale(units)
     n = curve["n"]
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    mean, std = curve["mean_error"] * scale, curve["std_error"] * scale
-    ax.plot(n, mean, "o-", label="mean reaching error")
-    ax.fill_between(n, np.maximum(mean - std, 1e-6), mean + std, alpha=0.2, label="+- 1 std")
+    ax.plot(n, curve["mean_error"] * scale, "o-", label="mean reaching error")
+    ax.plot(n, curve["median_error"] * scale, "^-", color="C2", label="median reaching error")
     ax.plot(n, curve["mean_estimate"] * scale, "s--", color="k", label="mean error estimate eps_beta")
     ax.set_yscale("log")
     ax.set_xlabel("data points n")
     ax.set_ylabel(f"{target_name} error ({unit})")
-    ax.set_title(f"Learning curve on {target_name}")
+    ax.set_title(f"Learning curve on {target_name} (std in index.html)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, out / "learning_curve.png")
