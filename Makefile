@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install quickstart test browser test-slow lint bench example results sim-arm-data sim-arm-study clean
+.PHONY: install quickstart test browser test-slow lint bench example results sim-arm-data sim-arm-study sim-arm-results clean
 
 install: $(STAMP)
 
@@ -51,6 +51,13 @@ sim-arm-data: install
 # The length-scale study of docs/sim-arm.md (300 points per setting).
 sim-arm-study: install
 	$(BIN)/python bench/sim_arm_lengthscale.py --out docs/results/sim_arm_lengthscale.json
+
+# The thesis's sim-arm experiment over 5 seeds (1200 points each; about an hour on 2 cores), its summary,
+# the report of seed 0 and the reachable-forward bench (docs/results.md).
+sim-arm-results: install
+	bash bench/sim_arm_seeds.sh 0 1 2 3 4
+	$(BIN)/aiml report docs/results/runs/sim-arm-1200-s0.h5 --out docs/results/sim-arm-1200-report
+	$(BIN)/python bench/reachable_forward.py docs/results/runs/sim-arm-1200-s0.h5
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
