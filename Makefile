@@ -37,8 +37,13 @@ test-slow: install
 lint: install
 	$(BIN)/ruff check aiml plugins examples tests bench
 
+# Learner per iteration, 300-point planar run, sim-arm equilibria; then reachable-forward (25^6) on the
+# 1200-point sim-arm run of `make sim-arm-results` when it exists.
+SIM_ARM_RUN := docs/results/runs/sim-arm-1200-s0.h5
 bench: install
 	$(BIN)/python bench/run.py --out bench/results.json
+	@if [ -f $(SIM_ARM_RUN) ]; then $(BIN)/python bench/reachable_forward.py $(SIM_ARM_RUN); \
+	else echo "no $(SIM_ARM_RUN): run 'make sim-arm-results' for the reachable-forward bench"; fi
 
 results: install
 	$(BIN)/python bench/planar_results.py --out docs/results
@@ -57,7 +62,7 @@ sim-arm-study: install
 sim-arm-results: install
 	bash bench/sim_arm_seeds.sh 0 1 2 3 4
 	$(BIN)/aiml report docs/results/runs/sim-arm-1200-s0.h5 --out docs/results/sim-arm-1200-report
-	$(BIN)/python bench/reachable_forward.py docs/results/runs/sim-arm-1200-s0.h5
+	$(BIN)/python bench/reachable_forward.py $(SIM_ARM_RUN)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -34,8 +34,18 @@ def expand(patterns: list[str]) -> list[Path]:
     return unique
 
 
-def run_record(path: Path, targets: str) -> dict[str, Any]:
-    """The final evaluation and the learning curve of one run file."""
+def coverage(path: Path, levels: list[float], grid: int = 120) -> dict[str, float]:
+    """Share of the true reachable set (on a ``grid x grid`` map) inside X_c for each certainty ``c``."""
+    from aiml.report.maps import maps_at
+
+    maps = maps_at(path, None, grid)
+    if maps.true_set is None or not maps.true_set.any():
+        raise UsageError(f"{str(path)!r}: the plant does not know its true reachable set; drop --coverage")
+    return {f"{c:g}": float(maps.xc_at(c)[maps.true_set].mean()) for c in levels}
+
+
+def run_record(path: Path, targets: str, levels: list[float] | None = None) -> dict[str, Any]:
+    """The final evaluation and the learning curve of one run file (and X_c's coverage of X at ``levels``)."""
     from aiml.store.runfile import RunFile
 
     with RunFile.open(path) as store:
@@ -49,13 +59,16 @@ def run_record(path: Path, targets: str) -> dict[str, Any]:
         seed = store.config["run"]["seed"]
         plant = store.config["plant"]["name"]
         explorer = store.config["explorer"]["name"]
+    final = {k: float(summary[k]) for k in FINAL_FIELDS}
+    for c, value in (coverage(path, levels) if levels else {}).items():
+        final[f"coverage_of_true_set_c={c}"] = value
     return {"path": str(path), "seed": seed, "plant": plant, "explorer": explorer, "n_points": summary["n_points"],
-            "units": summary["units"], "final": {k: float(summary[k]) for k in FINAL_FIELDS}, "curve": curve}
+            "units": summary["units"], "final": final, "curve": curve}
 
 
-def summarize(paths: list[Path], targets: str = "grid137") -> dict[str, Any]:
+def summarize(paths: list[Path], targets: str = "grid137", levels: list[float] | None = None) -> dict[str, Any]:
     """Mean and std over runs of each final statistic, and of the curve at the n all runs share."""
-    records = [run_record(p, targets) for p in paths]
+    records = [run_record(p, targets, levels) for p in paths]
     plants = {r["plant"] for r in records}
     if len(plants) > 1:
         raise UsageError(f"the runs are of different plants {sorted(plants)}: summarise runs of one plant")
@@ -63,7 +76,7 @@ def summarize(paths: list[Path], targets: str = "grid137") -> dict[str, Any]:
     if len(units) > 1:
         raise UsageError(f"the runs have different outcome units {sorted(units)}: summarise like with like")
     final = {}
-    for key in FINAL_FIELDS:
+    for key in records[0]["final"] if records else ():
         values = np.array([r["final"][key] for r in records])
         final[key] = {"mean": float(values.mean()), "std": float(values.std()), "values": values.tolist()}
     common = sorted(set.intersection(*(set(r["curve"]["n"].tolist()) for r in records))) if records else []

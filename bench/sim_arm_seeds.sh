@@ -20,4 +20,4 @@ for ((i = 0; i < ${#seeds[@]}; i += 2)); do
   if [ $((i + 1)) -lt ${#seeds[@]} ]; then run_one "${seeds[i + 1]}" & fi
   wait
 done
-"$BIN/aiml" summarize "$OUT"/sim-arm-1200-s*.h5 --out docs/results/sim_arm_seeds.json --plot docs/results/sim_arm_seeds.png
+"$BIN/aiml" summarize "$OUT"/sim-arm-1200-s*.h5 --coverage 0.02,0.003 --out docs/results/sim_arm_seeds.json --plot docs/results/sim_arm_seeds.png

@@ -269,12 +269,14 @@ def summarize(
     targets: Annotated[str, typer.Option(help="target set whose evaluations to summarise")] = "grid137",
     out: Annotated[Path | None, typer.Option(help="write the summary as JSON to this file")] = None,
     plot: Annotated[Path | None, typer.Option(help="draw the curve (mean +- std over runs) to this PNG")] = None,
+    coverage: Annotated[str | None, typer.Option(
+        help="also the share of the true reachable set inside X_c at these c, e.g. 0.02,0.003")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
 ) -> None:
     """Mean +- std over runs (seeds) of the final reaching error and of the learning curve."""
     from aiml import summary as summary_module
 
-    data = summary_module.summarize(summary_module.expand(run_files), targets)
+    data = summary_module.summarize(summary_module.expand(run_files), targets, _floats(coverage, "--coverage"))
     if out is not None:
         out.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
     if plot is not None and data["curve"]["n"]:
@@ -290,7 +292,7 @@ def summarize(
     table.add_column("statistic")
     table.add_column("mean +- std over runs", justify="right")
     for key, stats in data["final"].items():
-        if key.endswith("fraction"):
+        if key.endswith("fraction") or key.startswith("coverage"):
             table.add_row(key.replace("_", " "), f"{100 * stats['mean']:.1f} +- {100 * stats['std']:.1f} %")
         else:
             table.add_row(f"{key.replace('_', ' ')} ({unit})",

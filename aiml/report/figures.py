@@ -246,7 +246,7 @@ def reachable_set_levels(maps: StateMaps, levels: Sequence[float], units: str, o
         if mask.any():
             ax.contourf(gx, gy, mask.astype(float), levels=[0.5, 1.5], colors=[colour], alpha=0.55)
         area = mask.sum() * maps.cell_area()
-        handles.append(Patch(color=colour, alpha=0.55, label=f"X_c, c = {level:g} {units} (area {area:.3g})"))
+        handles.append(Patch(color=colour, alpha=0.55, label=f"X_c, c = {level:g} {units} (area {area:.3g} {units}²)"))
     if maps.true_set is not None and maps.true_set.any():
         ax.contour(gx, gy, maps.true_set.astype(float), levels=[0.5], colors="k", linewidths=1.2)
         handles.append(Line2D([], [], color="k", label="true reachable set X"))

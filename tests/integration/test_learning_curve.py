@@ -93,7 +93,7 @@ def test_summarize_gives_mean_and_std_over_seeds(tmp_path, fast_raw):
         with RunFile.open(path) as store:
             finals.append(store.evaluation_summary("grid137@8")["mean_error"])
     proc = run_cli("summarize", str(tmp_path / "seed*.h5"), "--json", "--out", str(tmp_path / "s.json"),
-                   "--plot", str(tmp_path / "s.png"))
+                   "--plot", str(tmp_path / "s.png"), "--coverage", "0.02,0.003")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["n_runs"] == 3 and data["curve"]["n"] == [4, 8]
@@ -101,6 +101,8 @@ def test_summarize_gives_mean_and_std_over_seeds(tmp_path, fast_raw):
     assert np.isclose(data["final"]["mean_error"]["std"], np.std(finals))
     assert np.isclose(data["curve"]["mean_error"]["mean"][1], np.mean(finals))
     assert json.loads((tmp_path / "s.json").read_text()) == data
+    wide, narrow = data["final"]["coverage_of_true_set_c=0.02"], data["final"]["coverage_of_true_set_c=0.003"]
+    assert 0.0 <= narrow["mean"] <= wide["mean"] <= 1.0  # a smaller c gives a smaller X_c
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
 
 
