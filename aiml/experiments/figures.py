@@ -142,7 +142,7 @@ def reachable_forward_map(points: np.ndarray, xc: np.ndarray, axes_xy: tuple[np.
         ax.contourf(gx, gy, xc.astype(float), levels=[0.5, 1.5], colors=["#9ecae1"])
     handles.append(Patch(color="#9ecae1", label=f"X_c (grid estimate, c = {c:g})"))
     if len(points):
-        ax.plot(points[:, 0], points[:, 1], ",", color="#d62728", alpha=0.5)
+        ax.plot(points[:, 0], points[:, 1], ".", color="#d62728", markersize=2.5)
     handles.append(Line2D([], [], marker=".", color="#d62728", linestyle="none",
                           label=f"X_c^U: phi(u), {len(points)} certain grid commands"))
     if true_set is not None and true_set.any():
