@@ -637,12 +637,9 @@ class FrameReader:
             line = bytes(self._buf) + segment
             self._buf.clear()
             try:
-                frame = decode(line, self.direction) if len(line) <= MAX_FRAME_BYTES else None
+                frame = decode(line, self.direction)  # an overlong line raises "overflow"
             except FrameError as exc:
                 out.append(self._error(exc))
-                continue
-            if frame is None:
-                out.append(self._error(FrameError("overflow", f"{len(line)} bytes exceed {MAX_FRAME_BYTES}", raw=line)))
                 continue
             self.counts["frames"] += 1
             out.append(frame)
