@@ -9,11 +9,11 @@ STAMP := $(VENV)/.installed
 install: $(STAMP)
 
 # torch is pinned to the CPU build that lies on this machine's disk (a bare `torch` pulls GBs of CUDA).
-$(STAMP): pyproject.toml plugins/aiml-std/pyproject.toml examples/aiml-example-plugin/pyproject.toml
+$(STAMP): pyproject.toml plugins/aiml-std/pyproject.toml plugins/aiml-robot/pyproject.toml examples/aiml-example-plugin/pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[test]' -e plugins/aiml-std -e examples/aiml-example-plugin
+	$(BIN)/pip install -q -e '.[test]' -e plugins/aiml-std -e plugins/aiml-robot -e examples/aiml-example-plugin
 	touch $(STAMP)
 
 # The README's first command: install, explore the planar arm, evaluate the newest run.
@@ -24,7 +24,7 @@ quickstart: install
 # The README's second command: the default test suite (slow tests excluded). Headless Chromium (Debian's
 # `chromium`) renders the report page in one test; without it that test is skipped with a message.
 test: install browser
-	$(BIN)/python -m pytest -q tests examples/aiml-example-plugin/tests
+	$(BIN)/python -m pytest -q tests plugins/aiml-robot/tests examples/aiml-example-plugin/tests
 
 browser:
 	@command -v chromium >/dev/null 2>&1 || apt-get install -y -q chromium >/dev/null 2>&1 \

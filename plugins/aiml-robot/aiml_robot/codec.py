@@ -625,7 +625,8 @@ class FrameReader:
                 if not self._discarding:
                     self._buf += data[start:]
                     if len(self._buf) >= MAX_FRAME_BYTES:  # no room left for the newline
-                        out.append(self._error(FrameError("overflow", "no newline within the frame limit", raw=self._buf)))
+                        exc = FrameError("overflow", "no newline within the frame limit", raw=self._buf)
+                        out.append(self._error(exc))
                         self._buf.clear()
                         self._discarding = True
                 break

@@ -1,0 +1,367 @@
+"""The robot emulator: the :class:`~aiml_robot.firmware.Firmware` served over a real pseudo-terminal.
+
+Why a pty and not a Python fake: the host driver then opens a path with pyserial exactly as
+it would open ``/dev/serial/by-id/...`` on the real robot, so framing, timeouts, exclusive
+locking and reconnects are exercised on the same code path (spec: "the whole path
+(driver -> serial -> firmware -> physics) runs in tests").
+
+:class:`Emulator` owns the master side of ``os.openpty()`` (and optionally a TCP listener on
+``127.0.0.1``, reachable as ``socket://127.0.0.1:PORT``); a background thread reads request
+bytes, feeds them through a :class:`~aiml_robot.codec.FrameReader`, lets the firmware
+answer and writes the replies back, and between frames advances the firmware by the
+elapsed wall time times ``time_scale``. Fault injection (seeded, reproducible for a given
+sequence of replies) drops or corrupts a percentage of replies.
+
+Time: device time (physics, ``t_ms``) runs ``time_scale`` times faster than the wall clock.
+By default the watchdog measures wall time (``watchdog_clock="wall"``), since the host's
+heartbeats come in wall time; ``"device"`` puts it on device time as well (identical when
+``time_scale == 1``). If the physics cannot keep up, device time runs slower than asked
+(each loop advances at most ``max_step_s`` of wall time) rather than stalling the link.
+
+Command line: ``python -m aiml_robot.emulator --time-scale 1`` prints the pty path and serves
+until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import errno
+import os
+import random
+import select
+import socket
+import sys
+import threading
+import time
+import tty
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal, TypeVar
+
+from aiml_robot.codec import FrameReader, encode
+from aiml_robot.firmware import Firmware, FirmwareConfig, FirstOrderPhysics
+
+__all__ = ["Emulator", "FaultConfig", "main"]
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Link faults the emulator injects into its replies.
+
+    Attributes:
+        drop_pct: percentage of replies not sent at all (the host sees a timeout).
+        corrupt_pct: percentage of the remaining replies with one flipped bit (never turned
+            into a newline, so framing survives and the host sees a CRC or charset error).
+        seed: seed of the emulator's private RNG; the same seed and the same sequence of
+            replies give the same faults.
+    """
+
+    drop_pct: float = 0.0
+    corrupt_pct: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("drop_pct", "corrupt_pct"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 100.0:
+                raise ValueError(f"{name} must lie in 0..100, got {value}")
+
+
+class _Port:
+    """One connection (the pty master or a TCP client): its reader and how to write to it."""
+
+    def __init__(self, name: str, fd: int, write: Callable[[bytes], None]) -> None:
+        self.name = name
+        self.fd = fd
+        self.write = write
+        self.reader = FrameReader("request")
+
+
+class Emulator:
+    """Serves a firmware over a pty (and optionally TCP) from a background thread.
+
+    Args:
+        firmware: the firmware to serve; default a fresh one over :class:`FirstOrderPhysics`.
+        time_scale: device seconds per wall second (e.g. 1000 so a 10 s data point takes 10 ms,
+            as far as the physics keeps up).
+        tcp_port: also listen on ``127.0.0.1:tcp_port`` (0 picks a free port); ``None``: pty only.
+            One TCP client at a time; a second is closed at once (like an exclusive port).
+        faults: replies to drop or corrupt.
+        watchdog_clock: ``"wall"`` or ``"device"`` (see the module docstring).
+        poll_s: how long the thread waits for input before advancing time again.
+        max_step_s: the most wall time one loop turn may hand to the firmware.
+
+    Use as a context manager or call :meth:`start` / :meth:`stop`. Touch the firmware from
+    another thread only through :meth:`call` (it holds the emulator's lock).
+    """
+
+    def __init__(
+        self,
+        firmware: Firmware | None = None,
+        *,
+        time_scale: float = 1.0,
+        tcp_port: int | None = None,
+        faults: FaultConfig | None = None,
+        watchdog_clock: Literal["wall", "device"] = "wall",
+        poll_s: float = 0.001,
+        max_step_s: float = 0.05,
+    ) -> None:
+        if not time_scale > 0 or not time_scale < float("inf"):
+            raise ValueError(f"time_scale must be positive and finite, got {time_scale}")
+        if watchdog_clock not in ("wall", "device"):
+            raise ValueError(f"watchdog_clock must be 'wall' or 'device', got {watchdog_clock!r}")
+        self.firmware = firmware if firmware is not None else Firmware(FirstOrderPhysics())
+        self.time_scale = float(time_scale)
+        self.tcp_port = tcp_port
+        self.faults = faults or FaultConfig()
+        self.watchdog_clock = watchdog_clock
+        self.poll_s = poll_s
+        self.max_step_s = max_step_s
+        self.counts: Counter[str] = Counter()
+        self._rng = random.Random(self.faults.seed)
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._path: str | None = None
+        self._listener: socket.socket | None = None
+        self._client: socket.socket | None = None
+        self._ports: dict[int, _Port] = {}
+        self._error: BaseException | None = None
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def path(self) -> str:
+        """The pty slave path to open with pyserial (after :meth:`start`)."""
+        if self._path is None:
+            raise RuntimeError("emulator not started")
+        return self._path
+
+    @property
+    def tcp_url(self) -> str | None:
+        """``socket://127.0.0.1:PORT`` when TCP is on (after :meth:`start`), else ``None``."""
+        if self._listener is None:
+            return None
+        return f"socket://127.0.0.1:{self._listener.getsockname()[1]}"
+
+    @property
+    def running(self) -> bool:
+        """Whether the serving thread is alive."""
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def error(self) -> BaseException | None:
+        """The exception that ended the serving thread, if one did."""
+        return self._error
+
+    def start(self) -> str:
+        """Open the pty (and TCP listener), start serving; return the slave path."""
+        if self._thread is not None:
+            raise RuntimeError("emulator already started")
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo, no line editing, 8-bit clean, before anyone opens it
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        self._path = os.ttyname(slave)
+        self._ports[master] = _Port("pty", master, self._write_fd)
+        if self.tcp_port is not None:
+            listener = socket.create_server(("127.0.0.1", self.tcp_port))
+            listener.setblocking(False)
+            self._listener = listener
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._serve, name="aiml-robot-emulator", daemon=True)
+        self._thread.start()
+        return self._path
+
+    def stop(self) -> None:
+        """Stop serving and close everything; safe to call twice."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._listener is not None:
+            self._listener.close()
+            self._listener = None
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._master = self._slave = None
+        self._ports.clear()
+
+    def __enter__(self) -> Emulator:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def call(self, fn: Callable[[Firmware], T]) -> T:
+        """Run ``fn(firmware)`` under the emulator's lock (e.g. ``em.call(lambda fw: fw.press_estop())``)."""
+        with self._lock:
+            return fn(self.firmware)
+
+    def press_estop(self) -> None:
+        """Push the (emulated hardware) e-stop button: vent and latch ESTOP."""
+        self.call(lambda fw: fw.press_estop())
+
+    # ------------------------------------------------------------------ thread
+
+    def _serve(self) -> None:
+        last = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                fds = list(self._ports)
+                if self._listener is not None:
+                    fds.append(self._listener.fileno())
+                readable, _, _ = select.select(fds, [], [], self.poll_s)
+                now = time.monotonic()
+                self._advance(now - last)
+                last = now
+                for fd in readable:
+                    if self._listener is not None and fd == self._listener.fileno():
+                        self._accept()
+                    elif fd in self._ports:
+                        self._receive(self._ports[fd])
+        except BaseException as exc:
+            self._error = exc
+            raise
+
+    def _advance(self, wall_dt: float) -> None:
+        wall_dt = min(max(wall_dt, 0.0), self.max_step_s)
+        device_dt = wall_dt * self.time_scale
+        link_dt = wall_dt if self.watchdog_clock == "wall" else device_dt
+        with self._lock:
+            self.firmware.advance(device_dt, link_dt)
+
+    def _accept(self) -> None:
+        assert self._listener is not None
+        try:
+            conn, _ = self._listener.accept()
+        except BlockingIOError:
+            return
+        if self._client is not None:
+            self.counts["tcp_refused"] += 1
+            conn.close()
+            return
+        conn.setblocking(False)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._client = conn
+        self._ports[conn.fileno()] = _Port("tcp", conn.fileno(), self._write_tcp)
+        self.counts["tcp_connects"] += 1
+
+    def _drop_client(self) -> None:
+        if self._client is not None:
+            self._ports.pop(self._client.fileno(), None)
+            self._client.close()
+            self._client = None
+
+    def _receive(self, port: _Port) -> None:
+        try:
+            if port.name == "pty":
+                data = os.read(port.fd, 4096)
+            else:
+                assert self._client is not None
+                data = self._client.recv(4096)
+                if not data:
+                    self._drop_client()
+                    return
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            if port.name == "tcp":
+                self._drop_client()
+                return
+            if exc.errno == errno.EIO:  # no slave open: cannot happen while we hold ours
+                return
+            raise
+        self.counts["rx_bytes"] += len(data)
+        for item in port.reader.feed(data):
+            with self._lock:
+                reply = self.firmware.respond(item)
+            if reply is None:
+                self.counts["unanswered"] += 1
+                continue
+            out = self._inject(encode(reply))
+            if out is not None:
+                port.write(out)
+
+    def _inject(self, frame: bytes) -> bytes | None:
+        """Apply the configured faults to one reply; ``None`` means drop it."""
+        drop = self._rng.random() * 100.0 < self.faults.drop_pct
+        corrupt = self._rng.random() * 100.0 < self.faults.corrupt_pct
+        if drop:
+            self.counts["dropped"] += 1
+            return None
+        if not corrupt:
+            return frame
+        data = bytearray(frame)
+        index = self._rng.randrange(len(data) - 1)  # never the final newline
+        bit = self._rng.randrange(8)
+        if data[index] ^ (1 << bit) == 0x0A:  # would split the frame: flip another bit
+            bit = (bit + 1) % 8
+        data[index] ^= 1 << bit
+        self.counts["corrupted"] += 1
+        return bytes(data)
+
+    def _write_fd(self, data: bytes) -> None:
+        assert self._master is not None
+        view = memoryview(data)
+        while view:
+            try:
+                n = os.write(self._master, view)
+            except BlockingIOError:  # nobody reads the slave: drop, as a UART would
+                self.counts["tx_overrun"] += 1
+                return
+            view = view[n:]
+        self.counts["replies"] += 1
+
+    def _write_tcp(self, data: bytes) -> None:
+        if self._client is None:
+            return
+        try:
+            self._client.sendall(data)
+        except OSError:
+            self._drop_client()
+            return
+        self.counts["replies"] += 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: serve an emulated robot until interrupted; prints the pty path (and TCP URL)."""
+    parser = argparse.ArgumentParser(prog="python -m aiml_robot.emulator", description=__doc__.splitlines()[0])
+    parser.add_argument("--time-scale", type=float, default=1.0)
+    parser.add_argument("--tcp-port", type=int, default=None, help="also serve socket://127.0.0.1:PORT (0: any)")
+    parser.add_argument("--drop-pct", type=float, default=0.0)
+    parser.add_argument("--corrupt-pct", type=float, default=0.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--wd-ms", type=int, default=500)
+    parser.add_argument("--pmax-mbar", type=int, default=5000)
+    args = parser.parse_args(argv)
+    firmware = Firmware(FirstOrderPhysics(), FirmwareConfig(wd_ms=args.wd_ms, pmax_mbar=args.pmax_mbar))
+    faults = FaultConfig(drop_pct=args.drop_pct, corrupt_pct=args.corrupt_pct, seed=args.seed)
+    emulator = Emulator(firmware, time_scale=args.time_scale, tcp_port=args.tcp_port, faults=faults)
+    print(emulator.start(), flush=True)
+    if emulator.tcp_url:
+        print(emulator.tcp_url, flush=True)
+    try:
+        while emulator.running:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.stop()
+    return 0 if emulator.error is None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
