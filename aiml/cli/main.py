@@ -35,6 +35,15 @@ app.add_typer(config_app, name="config")
 STATE = {"debug": False}
 
 
+def _click() -> Any:
+    """The click module Typer uses: the ``click`` package, or the copy newer Typer releases vendor."""
+    try:
+        import click
+    except ImportError:  # typer >= 0.2x ships click as typer._click
+        from typer import _click as click
+    return click
+
+
 def _stderr_console():
     from rich.console import Console
 
@@ -521,8 +530,48 @@ def version() -> None:
         print(f"  {dist}")
 
 
+#: Entry-point group through which a plugin distribution adds a sub-command (a Typer app or a click
+#: command), e.g. ``aiml robot emulate`` from ``aiml-robot``. Only metadata is read until it is used.
+COMMANDS_GROUP = "aiml.commands"
+
+
+def _delegate_to(ep: Any) -> Any:
+    """A command body that loads the entry point ``ep`` only when run and passes it the remaining arguments."""
+
+    def delegate(ctx: typer.Context) -> None:
+        try:
+            target = ep.load()
+        except Exception as exc:
+            raise UsageError(f"command {ep.name!r} ({ep.value}) failed to load: {exc}") from exc
+        command = typer.main.get_command(target) if isinstance(target, typer.Typer) else target
+        if not callable(getattr(command, "main", None)):
+            raise UsageError(f"command {ep.name!r} ({ep.value}) is not a Typer app or click command")
+        command.main(args=list(ctx.args), prog_name=f"aiml {ep.name}", standalone_mode=False)
+
+    return delegate
+
+
+def _add_plugin_commands() -> None:
+    """Register one lazy command per ``aiml.commands`` entry point; built-in names cannot be taken."""
+    from importlib.metadata import entry_points
+
+    taken = {c.name for c in app.registered_commands} | {g.name for g in app.registered_groups}
+    for ep in entry_points(group=COMMANDS_GROUP):
+        if ep.name in taken:
+            continue
+        taken.add(ep.name)
+        dist = ep.dist.name if ep.dist is not None else "a plugin"
+
+        app.command(
+            name=ep.name, help=f"Commands of the plugin distribution {dist} (`aiml {ep.name} --help`).",
+            context_settings={"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []},
+            add_help_option=False,
+        )(_delegate_to(ep))
+
+
 def run() -> None:
     """Console-script entry point: the error funnel around the Typer app."""
+    _add_plugin_commands()
     try:
         app(standalone_mode=False)
     except AimlError as exc:
@@ -537,8 +586,7 @@ def run() -> None:
         _stderr_console().print("[red]aborted[/]")
         sys.exit(130)
     except Exception as exc:  # click usage errors and the unexpected
-        import click
-
+        click = _click()
         if isinstance(exc, click.ClickException):
             exc.show()
             sys.exit(exc.exit_code)

@@ -32,3 +32,19 @@ def test_short_exploration_learns_something(tmp_path):
     finally:
         session.close()
     assert np.mean(result["error"]) < 0.01  # 1 cm on a 20 cm wide workspace after 40 points
+
+
+def test_the_plugin_adds_a_cli_sub_command_through_its_entry_point():
+    import subprocess
+    import sys
+
+    def aiml(*args):
+        return subprocess.run([sys.executable, "-m", "aiml.cli.main", *args], capture_output=True, text=True,
+                              timeout=120)
+
+    proc = aiml("example", "apply", "0.5,0.5,0.5,0.5")
+    assert proc.returncode == 0, proc.stderr
+    assert [float(v) for v in proc.stdout.split()] == [0.0, 0.0]  # the mixer's centre maps to the origin
+    proc = aiml("example", "apply", "0.5,0.5,1.5,0.5")
+    assert proc.returncode == 2 and "[0, 1]" in proc.stderr
+    assert "example" in aiml("--help").stdout
