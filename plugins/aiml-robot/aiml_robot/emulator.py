@@ -10,13 +10,22 @@ locking and reconnects are exercised on the same code path (spec: "the whole pat
 bytes, feeds them through a :class:`~aiml_robot.codec.FrameReader`, lets the firmware
 answer and writes the replies back, and between frames advances the firmware by the
 elapsed wall time times ``time_scale``. Fault injection (seeded, reproducible for a given
-sequence of replies) drops or corrupts a percentage of replies.
+sequence of replies) drops or corrupts a percentage of replies; :meth:`Emulator.unplug`
+pulls the (TCP) cable, :meth:`Emulator.press_estop` pushes the e-stop button.
+
+Physics: by default the firmware drives :class:`~aiml_robot.physics.PneumaticArmPhysics`,
+the physical model of the pneumatic arm (PAMs, springs, links, gravity, friction); the
+fast placeholder :class:`~aiml_robot.firmware.FirstOrderPhysics` remains for unit tests that
+only exercise the protocol (pass ``Firmware(FirstOrderPhysics())``).
 
 Time: device time (physics, ``t_ms``) runs ``time_scale`` times faster than the wall clock.
 By default the watchdog measures wall time (``watchdog_clock="wall"``), since the host's
 heartbeats come in wall time; ``"device"`` puts it on device time as well (identical when
-``time_scale == 1``). If the physics cannot keep up, device time runs slower than asked
-(each loop advances at most ``max_step_s`` of wall time) rather than stalling the link.
+``time_scale == 1``). Device time is handed to the firmware in slices of at most
+``slice_s`` device seconds, with the link served between slices, so that a large time scale
+does not delay replies by a whole batch of physics; if the physics cannot keep up, device
+time runs slower than asked (at most ``max_step_s`` of wall time is owed at once) rather
+than stalling the link.
 
 Command line: ``python -m aiml_robot.emulator --time-scale 1`` prints the pty path and serves
 until Ctrl-C.
@@ -42,6 +51,7 @@ from typing import Literal, TypeVar
 
 from aiml_robot.codec import FrameReader, encode
 from aiml_robot.firmware import Firmware, FirmwareConfig, FirstOrderPhysics
+from aiml_robot.physics import PneumaticArmPhysics
 
 __all__ = ["Emulator", "FaultConfig", "main"]
 
@@ -56,16 +66,24 @@ class FaultConfig:
         drop_pct: percentage of replies not sent at all (the host sees a timeout).
         corrupt_pct: percentage of the remaining replies with one flipped bit (never turned
             into a newline, so framing survives and the host sees a CRC or charset error).
+        delay_pct: percentage of the replies left (not dropped) sent ``delay_s`` late: longer
+            than the host's reply timeout, they arrive while the host waits for the retry's
+            reply and must be dropped as stale.
+        delay_s: how late a delayed reply comes (wall seconds).
         seed: seed of the emulator's private RNG; the same seed and the same sequence of
             replies give the same faults.
     """
 
     drop_pct: float = 0.0
     corrupt_pct: float = 0.0
+    delay_pct: float = 0.0
+    delay_s: float = 0.08
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("drop_pct", "corrupt_pct"):
+        if not self.delay_s >= 0:
+            raise ValueError(f"delay_s must be >= 0, got {self.delay_s}")
+        for name in ("drop_pct", "corrupt_pct", "delay_pct"):
             value = getattr(self, name)
             if not 0.0 <= value <= 100.0:
                 raise ValueError(f"{name} must lie in 0..100, got {value}")
@@ -85,7 +103,7 @@ class Emulator:
     """Serves a firmware over a pty (and optionally TCP) from a background thread.
 
     Args:
-        firmware: the firmware to serve; default a fresh one over :class:`FirstOrderPhysics`.
+        firmware: the firmware to serve; default a fresh one over :class:`PneumaticArmPhysics`.
         time_scale: device seconds per wall second (e.g. 1000 so a 10 s data point takes 10 ms,
             as far as the physics keeps up).
         tcp_port: also listen on ``127.0.0.1:tcp_port`` (0 picks a free port); ``None``: pty only.
@@ -93,7 +111,9 @@ class Emulator:
         faults: replies to drop or corrupt.
         watchdog_clock: ``"wall"`` or ``"device"`` (see the module docstring).
         poll_s: how long the thread waits for input before advancing time again.
-        max_step_s: the most wall time one loop turn may hand to the firmware.
+        max_step_s: the most wall time the firmware may owe at once (beyond it, device time lags).
+        slice_s: the most device time one loop turn hands to the firmware before serving the link
+            again (default 0.05 s: ~1 ms of CPU with the arm physics).
 
     Use as a context manager or call :meth:`start` / :meth:`stop`. Touch the firmware from
     another thread only through :meth:`call` (it holds the emulator's lock).
@@ -109,18 +129,25 @@ class Emulator:
         watchdog_clock: Literal["wall", "device"] = "wall",
         poll_s: float = 0.001,
         max_step_s: float = 0.05,
+        slice_s: float = 0.05,
     ) -> None:
         if not time_scale > 0 or not time_scale < float("inf"):
             raise ValueError(f"time_scale must be positive and finite, got {time_scale}")
         if watchdog_clock not in ("wall", "device"):
             raise ValueError(f"watchdog_clock must be 'wall' or 'device', got {watchdog_clock!r}")
-        self.firmware = firmware if firmware is not None else Firmware(FirstOrderPhysics())
+        if not slice_s > 0:
+            raise ValueError(f"slice_s must be positive, got {slice_s}")
+        self.firmware = firmware if firmware is not None else Firmware(PneumaticArmPhysics())
         self.time_scale = float(time_scale)
         self.tcp_port = tcp_port
         self.faults = faults or FaultConfig()
         self.watchdog_clock = watchdog_clock
         self.poll_s = poll_s
         self.max_step_s = max_step_s
+        self.slice_s = slice_s
+        self._owed_s = 0.0  # device time owed to the firmware (s)
+        self._unplug = threading.Event()
+        self._delayed: list[tuple[float, _Port, bytes]] = []
         self.counts: Counter[str] = Counter()
         self._rng = random.Random(self.faults.seed)
         self._lock = threading.RLock()
@@ -214,6 +241,14 @@ class Emulator:
         """Push the (emulated hardware) e-stop button: vent and latch ESTOP."""
         self.call(lambda fw: fw.press_estop())
 
+    def unplug(self) -> None:
+        """Pull the cable of the TCP client (if one is connected): the host sees a disconnect.
+
+        The listener stays open, so the host can reconnect ("replug"). The pty cannot be
+        unplugged this way: its slave side stays open in this process.
+        """
+        self._unplug.set()
+
     # ------------------------------------------------------------------ thread
 
     def _serve(self) -> None:
@@ -223,10 +258,19 @@ class Emulator:
                 fds = list(self._ports)
                 if self._listener is not None:
                     fds.append(self._listener.fileno())
-                readable, _, _ = select.select(fds, [], [], self.poll_s)
+                wait = 0.0 if self._owed_s >= self.firmware.config.tick_ms / 1000.0 else self.poll_s
+                readable, _, _ = select.select(fds, [], [], wait)
                 now = time.monotonic()
                 self._advance(now - last)
                 last = now
+                if self._delayed:
+                    self._flush_delayed()
+                if self._unplug.is_set():
+                    self._unplug.clear()
+                    if self._client is not None:
+                        self.counts["unplugged"] += 1
+                        self._drop_client()
+                        readable = []
                 for fd in readable:
                     if self._listener is not None and fd == self._listener.fileno():
                         self._accept()
@@ -237,9 +281,13 @@ class Emulator:
             raise
 
     def _advance(self, wall_dt: float) -> None:
-        wall_dt = min(max(wall_dt, 0.0), self.max_step_s)
-        device_dt = wall_dt * self.time_scale
-        link_dt = wall_dt if self.watchdog_clock == "wall" else device_dt
+        """Owe the firmware ``wall_dt * time_scale`` more device time; pay at most one slice of it."""
+        wall_dt = max(wall_dt, 0.0)
+        cap = self.max_step_s * self.time_scale
+        self._owed_s = min(self._owed_s + wall_dt * self.time_scale, max(cap, self.slice_s))
+        device_dt = min(self._owed_s, self.slice_s)
+        self._owed_s -= device_dt
+        link_dt = wall_dt if self.watchdog_clock == "wall" else wall_dt * self.time_scale
         with self._lock:
             self.firmware.advance(device_dt, link_dt)
 
@@ -292,8 +340,24 @@ class Emulator:
                 self.counts["unanswered"] += 1
                 continue
             out = self._inject(encode(reply))
-            if out is not None:
-                port.write(out)
+            if out is None:
+                continue
+            if self.faults.delay_pct and self._rng.random() * 100.0 < self.faults.delay_pct:
+                self.counts["delayed"] += 1
+                self._delayed.append((time.monotonic() + self.faults.delay_s, port, out))
+                continue
+            port.write(out)
+
+    def _flush_delayed(self) -> None:
+        """Send the delayed replies that are due (to their connection, if it is still there)."""
+        now = time.monotonic()
+        due = [item for item in self._delayed if item[0] <= now]
+        if not due:
+            return
+        self._delayed = [item for item in self._delayed if item[0] > now]
+        for _, port, data in due:
+            if port.fd in self._ports and self._ports[port.fd] is port:
+                port.write(data)
 
     def _inject(self, frame: bytes) -> bytes | None:
         """Apply the configured faults to one reply; ``None`` means drop it."""
@@ -343,12 +407,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tcp-port", type=int, default=None, help="also serve socket://127.0.0.1:PORT (0: any)")
     parser.add_argument("--drop-pct", type=float, default=0.0)
     parser.add_argument("--corrupt-pct", type=float, default=0.0)
+    parser.add_argument("--delay-pct", type=float, default=0.0, help="replies sent late (stale for the host)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--wd-ms", type=int, default=500)
     parser.add_argument("--pmax-mbar", type=int, default=5000)
+    parser.add_argument("--tick-ms", type=int, default=1, help="firmware control period (larger for large time scales)")
+    parser.add_argument(
+        "--physics", choices=("arm", "first-order"), default="arm",
+        help="arm: the pneumatic arm model (default); first-order: the fast placeholder",
+    )
     args = parser.parse_args(argv)
-    firmware = Firmware(FirstOrderPhysics(), FirmwareConfig(wd_ms=args.wd_ms, pmax_mbar=args.pmax_mbar))
-    faults = FaultConfig(drop_pct=args.drop_pct, corrupt_pct=args.corrupt_pct, seed=args.seed)
+    physics = PneumaticArmPhysics() if args.physics == "arm" else FirstOrderPhysics()
+    config = FirmwareConfig(wd_ms=args.wd_ms, pmax_mbar=args.pmax_mbar, tick_ms=args.tick_ms)
+    firmware = Firmware(physics, config)
+    faults = FaultConfig(drop_pct=args.drop_pct, corrupt_pct=args.corrupt_pct, delay_pct=args.delay_pct, seed=args.seed)
     emulator = Emulator(firmware, time_scale=args.time_scale, tcp_port=args.tcp_port, faults=faults)
     print(emulator.start(), flush=True)
     if emulator.tcp_url:

@@ -37,8 +37,9 @@ is the same unless :meth:`Firmware.advance` is told otherwise. The emulator uses
 run the physics ``time_scale`` times faster than the wall clock while the watchdog still
 measures the host's real silence (a host cannot heartbeat every 0.1 ms).
 
-The plant behind the valves is any object with the small :class:`PlantPhysics` interface;
-:class:`FirstOrderPhysics` is a placeholder for tests until the pneumatic arm model exists.
+The plant behind the valves is any object with the small :class:`PlantPhysics` interface:
+:class:`aiml_robot.physics.PneumaticArmPhysics` is the physical model of the arm (the
+emulator's default); :class:`FirstOrderPhysics` is a fast placeholder for protocol tests.
 """
 
 from __future__ import annotations
@@ -379,8 +380,8 @@ class FirstOrderPhysics:
     Each muscle pressure follows its valve command (limited by the supply) with a first-order
     lag ``tau_s``; the joint angles are a fixed linear function of the pressures,
     ``theta = offset + gain @ p``. No PAM force law, springs, links, gravity, friction or
-    hysteresis: the physical model described in the spec replaces this class later through
-    the same :class:`PlantPhysics` interface.
+    hysteresis: the physical model is :class:`aiml_robot.physics.PneumaticArmPhysics`, behind
+    the same :class:`PlantPhysics` interface; this class stays for fast protocol tests.
 
     Attributes ``p`` (bar, settable) and ``supply_bar`` are public so tests can inject
     overpressure, sensor faults or a low supply.
