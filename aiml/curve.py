@@ -32,6 +32,10 @@ def evaluate_session(
     summary = summarise(result)
     summary.update({"targets": target_name, "n_points": learner.n_rows, "run_file": str(session.store.path),
                     "units": plugins.problem.x_units, "during_run": during_run})
+    from aiml.protocols import ReportsDiagnostics
+
+    if isinstance(plugins.plant, ReportsDiagnostics):
+        summary["plant_diagnostics"] = {k: float(v) for k, v in plugins.plant.diagnostics().items()}
     return result, {"summary": summary, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
 

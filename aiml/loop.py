@@ -26,6 +26,7 @@ from aiml.assemble import Plugins
 from aiml.config import MethodConfig
 from aiml.estimate import ExplorationContext, as_tensor, beta_vector, error_estimate, residual
 from aiml.objective import InverseObjective, training_points
+from aiml.protocols import ReportsDiagnostics
 from aiml.types import Outcome
 
 PHASE_U0, PHASE_BOOTSTRAP, PHASE_EXPLORE = 0, 1, 2
@@ -279,6 +280,9 @@ def run_loop(
             "learner_s": proposal.seconds + update.seconds,
         })
         states, extra = learner.state()
+        plant = learner.plugins.plant
+        if isinstance(plant, ReportsDiagnostics):  # e.g. a robot's link counters, kept with the checkpoint
+            extra = {**extra, "plant_diagnostics": {k: float(v) for k, v in plant.diagnostics().items()}}
         n = learner.n_rows
         keep_ckpts = {k for k in store.checkpoints() if k % snapshot_every == 0} | {n}
         store.write_checkpoint(n, states, extra, keep=keep_ckpts)

@@ -150,6 +150,15 @@ class RecordsTrajectories(Protocol):
 
 
 @runtime_checkable
+class ReportsDiagnostics(Protocol):
+    """Optional plant capability: counters worth keeping with the run (a robot's link statistics)."""
+
+    def diagnostics(self) -> Mapping[str, float | int]:
+        """Cumulative counters since the plant was built, e.g. ``{"crc_errors": 3, "timeouts": 1}``."""
+        ...
+
+
+@runtime_checkable
 class HasTargets(Protocol):
     """Optional plant capability: named evaluation target sets such as ``grid137``."""
 

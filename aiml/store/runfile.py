@@ -246,6 +246,14 @@ class RunFile:
         return states, json.loads(g.attrs["extra"])
 
     # ------------------------------------------------------------------ evaluations
+    def plant_diagnostics(self) -> dict[str, float]:
+        """The plant's counters (``ReportsDiagnostics``) as of the latest checkpoint; empty if it keeps none."""
+        ckpts = self.checkpoints()
+        if not ckpts:
+            return {}
+        _, extra = self.read_checkpoint(ckpts[-1])
+        return dict(extra.get("plant_diagnostics", {}))
+
     def write_evaluation(self, name: str, arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> None:
         group = self.h5["evaluations"]
         tmp = TMP_PREFIX + name

@@ -300,6 +300,10 @@ class PneumaticPlant:
         out.update({f"plant_{k}": v for k, v in self.counts.items()})
         return out
 
+    def diagnostics(self) -> dict[str, int | float]:
+        """:meth:`link_counters`, which aiml keeps with every checkpoint and evaluation (``ReportsDiagnostics``)."""
+        return self.link_counters()
+
     def close(self) -> None:
         """Vent, stop the link thread, close the port (and the built-in emulator); safe to call twice."""
         if self._closed:
