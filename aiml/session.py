@@ -125,16 +125,20 @@ def explore(session: Session, callbacks: Sequence[Callback] = (), stop: StopFlag
     session.store.set_status("running")
     if cfg.run.budget != session.store.config["run"]["budget"]:
         session.store.set_config(session.resolved.as_dict())
-    result = run_loop(
-        session.learner,
-        session.plugins.plant.apply,
-        session.store,
-        cfg.run.budget,
-        cfg.run.snapshot_every,
-        callbacks,
-        stop,
-        replay=session.pending_rows,
-    )
+    try:
+        result = run_loop(
+            session.learner,
+            session.plugins.plant.apply,
+            session.store,
+            cfg.run.budget,
+            cfg.run.snapshot_every,
+            callbacks,
+            stop,
+            replay=session.pending_rows,
+        )
+    except BaseException:  # a plant or link fault, a second Ctrl-C: what is committed stays valid
+        session.store.set_status("interrupted")
+        raise
     session.pending_rows = None
     session.store.set_status("interrupted" if result.stopped_early else "complete")
     return result

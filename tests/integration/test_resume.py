@@ -142,3 +142,35 @@ def test_ctrl_c_finishes_the_point_saves_and_resumes(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     with RunFile.open(path) as run:
         assert run.n_rows == n + 3 and run.status == "complete"
+
+
+def test_a_plant_fault_marks_the_run_interrupted_and_it_resumes(tmp_path, fast_raw):
+    import pytest
+
+    from aiml.assemble import resolve
+    from aiml.errors import PlantError
+
+    session = create(resolve(fast_raw), tmp_path / "fault.h5")
+    real_apply, calls = session.plugins.plant.apply, []
+
+    def failing_apply(u):
+        calls.append(1)
+        if len(calls) == 7:
+            raise PlantError("link lost (test)")
+        return real_apply(u)
+
+    session.plugins.plant.apply = failing_apply
+    try:
+        with pytest.raises(PlantError):
+            explore(session)
+    finally:
+        session.close()
+    with RunFile.open(tmp_path / "fault.h5") as run:
+        assert run.status == "interrupted" and run.n_rows == 6
+    session = reopen(tmp_path / "fault.h5", writable=True)
+    try:
+        explore(session)
+    finally:
+        session.close()
+    with RunFile.open(tmp_path / "fault.h5") as run:
+        assert run.status == "complete" and run.n_rows == fast_raw["run"]["budget"]
