@@ -255,19 +255,24 @@ class RunFile:
         return dict(extra.get("plant_diagnostics", {}))
 
     def write_evaluation(self, name: str, arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> None:
-        group = self.h5["evaluations"]
+        """Store (or replace, atomically) evaluation ``name`` under ``evaluations/<name>``."""
+        self._write_group(self.h5["evaluations"], name, arrays, attrs)
+
+    def _write_group(self, parent: h5py.Group, name: str, arrays: Mapping[str, np.ndarray],
+                     attrs: Mapping[str, Any]) -> None:
+        """Build ``parent/.tmp-<name>``, flush, then move it to ``name``: a kill leaves the old group or the new one."""
         tmp = TMP_PREFIX + name
-        if tmp in group:
-            del group[tmp]
-        g = group.create_group(tmp)
+        if tmp in parent:
+            del parent[tmp]
+        g = parent.create_group(tmp)
         for key, value in arrays.items():
             g.create_dataset(key, data=np.asarray(value))
         for key, value in attrs.items():
-            g.attrs[key] = json.dumps(value) if isinstance(value, dict | list) else value
+            g.attrs[key] = json.dumps(value) if isinstance(value, dict | list | tuple) else value
         self.h5.flush()
-        if name in group:
-            del group[name]
-        group.move(tmp, name)
+        if name in parent:
+            del parent[name]
+        parent.move(tmp, name)
         self.h5.flush()
 
     def evaluations(self) -> list[str]:
@@ -279,20 +284,7 @@ class RunFile:
         Keys of ``arrays`` may contain ``/`` for sub-groups (one per trajectory, say); dict and list
         attributes are stored as JSON.
         """
-        group = self.h5.require_group("experiments")
-        tmp = TMP_PREFIX + name
-        if tmp in group:
-            del group[tmp]
-        g = group.create_group(tmp)
-        for key, value in arrays.items():
-            g.create_dataset(key, data=np.asarray(value))
-        for key, value in attrs.items():
-            g.attrs[key] = json.dumps(value) if isinstance(value, dict | list | tuple) else value
-        self.h5.flush()
-        if name in group:
-            del group[name]
-        group.move(tmp, name)
-        self.h5.flush()
+        self._write_group(self.h5.require_group("experiments"), name, arrays, attrs)
 
     def experiments(self) -> list[str]:
         """Names of the stored experiments (``experiments/`` is absent in files that never ran one)."""

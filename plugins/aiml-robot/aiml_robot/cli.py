@@ -8,7 +8,6 @@ hardware.
 
 from __future__ import annotations
 
-import time
 from typing import Annotated
 
 import typer
@@ -54,7 +53,7 @@ def emulate(
         min=1, max=50, help="firmware control period (ms); larger for large time scales")] = 1,
 ) -> None:
     """Serve an emulated robot until Ctrl-C; prints the port path (and the TCP URL) on stdout."""
-    from aiml_robot.emulator import Emulator, FaultConfig
+    from aiml_robot.emulator import Emulator, FaultConfig, serve
     from aiml_robot.firmware import Firmware, FirmwareConfig, FirstOrderPhysics
     from aiml_robot.physics import PneumaticArmPhysics
 
@@ -67,17 +66,5 @@ def emulate(
     firmware = Firmware(model, FirmwareConfig(wd_ms=wd_ms, tick_ms=tick_ms))
     emulator = Emulator(firmware, time_scale=time_scale, tcp_port=tcp, faults=FaultConfig(
         corrupt_pct=rates["corrupt"], drop_pct=rates["drop"], delay_pct=rates["delay"], seed=seed))
-    path = emulator.start()
-    if pty:
-        print(path, flush=True)
-    if emulator.tcp_url:
-        print(emulator.tcp_url, flush=True)
-    try:
-        while emulator.running:
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        emulator.stop()
-    if emulator.error is not None:
+    if serve(emulator, print_pty=pty) != 0:
         raise typer.Exit(1)

@@ -422,7 +422,14 @@ def main(argv: list[str] | None = None) -> int:
     firmware = Firmware(physics, config)
     faults = FaultConfig(drop_pct=args.drop_pct, corrupt_pct=args.corrupt_pct, delay_pct=args.delay_pct, seed=args.seed)
     emulator = Emulator(firmware, time_scale=args.time_scale, tcp_port=args.tcp_port, faults=faults)
-    print(emulator.start(), flush=True)
+    return serve(emulator, print_pty=True)
+
+
+def serve(emulator: Emulator, print_pty: bool = True) -> int:
+    """Start ``emulator``, print where it listens (pty path, TCP URL), serve until Ctrl-C; 0, or 1 if it failed."""
+    path = emulator.start()
+    if print_pty:
+        print(path, flush=True)
     if emulator.tcp_url:
         print(emulator.tcp_url, flush=True)
     try:
