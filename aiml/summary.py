@@ -99,7 +99,7 @@ def plot(summary: dict[str, Any], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from aiml.report.figures import error_scale
+    from aiml.types import error_scale
 
     scale, unit = error_scale(summary["units"])
     curve = summary["curve"]

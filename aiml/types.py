@@ -121,3 +121,8 @@ class Trajectory:
     t: FloatArray
     x: FloatArray
     outcome: Outcome
+
+
+def error_scale(units: str) -> tuple[float, str]:
+    """Factor and unit to show errors in: mm for outcomes in metres, otherwise the plant's own unit."""
+    return (1000.0, "mm") if units == "m" else (1.0, units)

@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import typer
 
 from aiml.errors import AimlError, UsageError
+from aiml.types import error_scale
 
 app = typer.Typer(
     name="aiml",
@@ -112,7 +113,7 @@ def _loop_with_progress(session: Any, quiet: bool, evaluator: Any = None) -> Any
             units = session.plugins.problem.x_units
             callbacks: list[Any] = [RichProgress(progress, run.budget, session.learner.n_rows, units)]
             if evaluator is not None:
-                scale, unit = (1000.0, "mm") if units == "m" else (1.0, units)
+                scale, unit = error_scale(units)
 
                 def show(summary: dict[str, Any]) -> None:
                     progress.console.print(
@@ -220,7 +221,7 @@ def evaluate(
     if as_json:
         _print_json(summary)
         return
-    scale, unit = (1000.0, "mm") if summary["units"] == "m" else (1.0, summary["units"])
+    scale, unit = error_scale(summary["units"])
     from rich.table import Table
 
     table = Table(title=f"{name}: {summary['n_targets']} targets, {summary['n_points']} points")
@@ -296,7 +297,7 @@ def summarize(
     from rich.console import Console
     from rich.table import Table
 
-    scale, unit = (1000.0, "mm") if data["units"] == "m" else (1.0, data["units"])
+    scale, unit = error_scale(data["units"])
     table = Table(title=f"{data['targets']}: {data['n_runs']} runs")
     table.add_column("statistic")
     table.add_column("mean +- std over runs", justify="right")

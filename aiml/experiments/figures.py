@@ -12,8 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from aiml.report.figures import DPI, error_scale
-from aiml.types import Trajectory
+from aiml.report.figures import DPI
+from aiml.types import Trajectory, error_scale
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:

@@ -18,15 +18,11 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from aiml.report.maps import StateMaps
+from aiml.types import error_scale
 
 XC_COLOUR = "#9ecae1"
 DATA_STYLE = dict(color="#d62728", marker=".", linestyle="none", markersize=3)
 DPI = 110
-
-
-def error_scale(units: str) -> tuple[float, str]:
-    """Factor and unit to print errors in: mm for metres, otherwise the plant's own unit."""
-    return (1000.0, "mm") if units == "m" else (1.0, units)
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from aiml.types import error_scale
+
 #: Figure name -> (title, caption); the order of the page.
 CAPTIONS = {
     "data_and_reachable_set": ("Data and reachable set (thesis 6.1)",
@@ -54,7 +56,7 @@ def write_index(report: Any, run_file: Path, curve: dict[str, np.ndarray], targe
                      for k, v in report.summary.items())
     curve_rows = ""
     if len(curve["n"]):
-        scale, unit = (1000.0, "mm") if units == "m" else (1.0, units)
+        scale, unit = error_scale(units)
         curve_rows = "\n".join(
             f"<tr><td>{n}</td><td>{e * scale:.3f}</td><td>{s * scale:.3f}</td><td>{est * scale:.3f}</td>"
             f"<td>{100 * b:.1f} %</td></tr>"
