@@ -21,6 +21,7 @@ StateDict = dict[str, np.ndarray]
 
 __all__ = [
     "CalibratesBound",
+    "CalibratesBoundFloor",
     "HasConnectionOptions",
     "HasExperimentDefaults",
     "HasKernelCoordinates",
@@ -135,6 +136,22 @@ class CalibratesBound(Protocol):
     def calibrated_beta(self, coverage: float) -> FloatArray | None:
         """``beta`` ``(d,)`` such that ``||phi_hat(u) - phi(u)|| <= sqrt(sum_i beta_i^2 s_i(u)^2)`` holds for
         about ``coverage`` of new commands near the data; ``None`` while there is too little data."""
+        ...
+
+
+@runtime_checkable
+class CalibratesBoundFloor(Protocol):
+    """Optional forward-model capability: ``beta`` and a jitter floor from the data (``method.bound_floor > 0``).
+
+    The bound term of (5.71) becomes ``||beta * s(u) + floor||`` (:class:`aiml.method.estimate.ErrorBound`):
+    where outcomes differ by a little at nearly equal commands, ``s`` is tiny there and ``beta``
+    alone would have to grow to cover the difference everywhere.
+    """
+
+    def calibrated_bound(self, coverage: float, max_floor: float) -> tuple[FloatArray, FloatArray] | None:
+        """``(beta, floor)`` ``(d,)`` each, ``0 <= floor_j <= max_floor`` (x units), such that
+        ``||phi_hat(u) - phi(u)|| <= ||beta * s(u) + floor||`` holds for about ``coverage`` of new
+        commands near the data; ``None`` while there is too little data."""
         ...
 
 

@@ -2,6 +2,8 @@
 
 from aiml.method.estimate import (
     CHUNK,
+    BoundLike,
+    ErrorBound,
     ErrorEstimate,
     GridExplorationContext,
     as_tensor,
@@ -15,6 +17,8 @@ from aiml.method.estimate import (
 
 __all__ = [
     "CHUNK",
+    "BoundLike",
+    "ErrorBound",
     "ErrorEstimate",
     "GridExplorationContext",
     "as_tensor",

@@ -25,6 +25,7 @@ import numpy as np
 
 from aiml.capabilities import (  # re-exported: the optional capabilities
     CalibratesBound,
+    CalibratesBoundFloor,
     HasConnectionOptions,
     HasExperimentDefaults,
     HasKernelCoordinates,
@@ -48,6 +49,7 @@ InverseLoss = Callable[["torch.Tensor", "torch.Tensor"], "torch.Tensor"]
 __all__ = [
     "ROLES",
     "CalibratesBound",
+    "CalibratesBoundFloor",
     "CommandProposal",
     "ExplorationContext",
     "Explorer",

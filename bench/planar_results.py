@@ -50,7 +50,7 @@ def one_run(explorer: str, seed: int, budget: int, every: int, out: Path) -> dic
         try:
             _, targets = load_targets("grid137", session.plugins.plant, 2)
             result = reach(
-                session.plugins.plant, session.plugins.inverse, session.plugins.forward, targets, session.learner.beta
+                session.plugins.plant, session.plugins.inverse, session.plugins.forward, targets, session.learner.bound
             )
             curve.append({"n": n, **summarise(result)})
         finally:

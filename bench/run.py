@@ -87,7 +87,7 @@ def breakdown(path: Path) -> dict[str, float]:
         reachable = learner.estimate_reachable(learner.integral_grid)
         t4 = time.perf_counter()
         points = training_points(learner.integral_grid, reachable, np.asarray(learner.data_x), True)
-        objective = InverseObjective(plugins.forward, learner.beta, learner.method.eta, learner.d)
+        objective = InverseObjective(plugins.forward, learner.bound, learner.method.eta, learner.d)
         plugins.inverse.train(objective, as_tensor(points), learner.method.epochs)
         t5 = time.perf_counter()
         return {

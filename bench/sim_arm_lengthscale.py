@@ -63,7 +63,7 @@ def one(l_scale: float, beta: float, trust: float, budget: int, every: int, out:
         try:
             plant, learner = session.plugins.plant, session.learner
             _, targets = load_targets("grid137", plant, 2)
-            result = reach(plant, session.plugins.inverse, session.plugins.forward, targets, learner.beta)
+            result = reach(plant, session.plugins.inverse, session.plugins.forward, targets, learner.bound)
             grid = learner.integral_grid
             truth = plant.true_reachable(grid)
             xc = learner.estimate_reachable(grid)

@@ -4,6 +4,7 @@
 #   bash bench/sim_arm_seeds.sh [SEEDS...]                       (default 0 1 2 3 4: the automatic defaults)
 #   BUDGET=600 TAG=sim-arm-auto-600 bash bench/sim_arm_seeds.sh 0 1 2 3 4   (shorter runs)
 #   CONFIG=examples/sim-arm-thesis.toml TAG=sim-arm-thesis-1200 bash bench/sim_arm_seeds.sh 0 1 2 3 4
+#   EXTRA="--set method.bound_floor=0.05" TAG=floor bash bench/sim_arm_seeds.sh 0 1   (more options for explore)
 # About 25-30 min per pair of runs on 2 cores.
 set -euo pipefail
 BIN=${BIN:-.venv/bin}
@@ -11,6 +12,7 @@ OUT=${OUT:-docs/results/runs}
 CONFIG=${CONFIG:-examples/sim-arm.toml}
 TAG=${TAG:-sim-arm-auto-1200}
 BUDGET=${BUDGET:-}     # points per run; empty: the config's budget
+read -r -a extra <<< "${EXTRA:-}"   # more `aiml explore` options, e.g. "--set method.bound_floor=0.05"
 mkdir -p "$OUT"
 seeds=("${@:-0 1 2 3 4}")
 seeds=(${seeds[@]})
@@ -20,7 +22,7 @@ run_one() {
   [ -n "$BUDGET" ] && budget=(--budget "$BUDGET")
   if [ -f "$file" ]; then "$BIN/aiml" resume "$file" "${budget[@]}" --quiet; else
     "$BIN/aiml" explore --config "$CONFIG" --seed "$seed" "${budget[@]}" --set run.torch_threads=1 \
-      --set plant.workers=1 --out "$file" --quiet; fi
+      --set plant.workers=1 "${extra[@]}" --out "$file" --quiet; fi
   "$BIN/aiml" evaluate "$file" --targets grid137 --json > /dev/null
 }
 for ((i = 0; i < ${#seeds[@]}; i += 2)); do

@@ -66,9 +66,11 @@ def evaluate(
     console.print(table)
     held = 100 * summary["bound_holds_fraction"]
     wanted = 100 * summary.get("bound_coverage_target", 0.95)
+    floor = [float(f) for f in summary.get("bound_floor", [])]
+    floor_text = f", floor = {rounded(floor, 6)} {summary.get('units', '')}".rstrip() if any(floor) else ""
     console.print(
         f"the error estimate bounded the true error at {held:.1f} % of the {summary['n_targets']} "
-        f"targets (held out from the data; beta = {rounded(summary.get('beta', []), 3)})",
+        f"targets (held out from the data; beta = {rounded(summary.get('beta', []), 3)}{floor_text})",
         highlight=False,
         soft_wrap=True,
     )

@@ -5,7 +5,8 @@ evaluation and reports:
 
 - :func:`error_estimate` — ``eps_beta(x) = ||phi(pi(x)) - x|| + sqrt(sum_i beta_i^2 s_i(pi(x))^2)``
   (5.71), an upper bound of the true reaching error ``||phi_hat(pi(x)) - x||`` wherever
-  ``beta_i >= ||phi_hat_i||_H`` (Thm 5.19).
+  ``beta_i >= ||phi_hat_i||_H`` (Thm 5.19). With a calibrated jitter floor ``f`` (beyond the
+  thesis, :class:`ErrorBound`) the bound term is ``||beta * s(pi(x)) + f||``.
 - :func:`reachable_mask` — the discretised estimated reachable set
   ``X~_c = {x in grid : eps_beta(x) < c}`` (5.80), guaranteed inside the c-enlargement of
   the true set (Thm 5.27).
@@ -46,13 +47,55 @@ def beta_vector(beta: float | Sequence[float] | np.ndarray, d: int) -> np.ndarra
     return values
 
 
+@dataclass(frozen=True)
+class ErrorBound:
+    """The bound term of (5.71), ``||beta * s(u) + floor||`` (per output ``beta_j s_j(u) + floor_j``).
+
+    ``floor = 0`` is the thesis's ``sqrt(sum_j beta_j^2 s_j(u)^2)``. A floor ``f_j > 0`` covers what
+    ``beta s`` cannot where ``s`` is tiny: outcomes that differ by a little at nearly equal commands
+    (a simulator's settling tolerance, a robot's friction); chosen with ``beta`` from the data
+    (:class:`aiml.capabilities.CalibratesBoundFloor`, ``method.bound_floor``).
+    """
+
+    beta: np.ndarray  # (d,)
+    floor: np.ndarray  # (d,), x units
+
+    @classmethod
+    def of(cls, beta: BoundLike, d: int, floor: np.ndarray | None = None) -> ErrorBound:
+        """An :class:`ErrorBound` from one (a passthrough), a ``beta`` (scalar or ``(d,)``) and an optional floor."""
+        if isinstance(beta, ErrorBound):
+            return beta
+        values = beta_vector(beta, d)
+        if floor is None:
+            return cls(values, np.zeros(d))
+        floor = np.asarray(floor, dtype=np.float64).reshape(-1)
+        if floor.size != d or np.any(floor < 0):
+            raise ValueError(f"the bound's floor must be {d} values >= 0, got {floor.tolist()}")
+        return cls(values, floor)
+
+    def terms(self, s: torch.Tensor) -> torch.Tensor:
+        """``beta_j s_j + floor_j`` ``(..., d)`` for error scales ``s`` ``(..., d)`` (differentiable in ``s``)."""
+        beta = torch.as_tensor(self.beta, dtype=s.dtype, device=s.device)
+        if not self.floor.any():
+            return beta * s
+        return beta * s + torch.as_tensor(self.floor, dtype=s.dtype, device=s.device)
+
+    def norm(self, s: torch.Tensor) -> torch.Tensor:
+        """``||beta * s + floor||`` ``(...,)`` over the last axis."""
+        return torch.linalg.vector_norm(self.terms(s), dim=-1)
+
+
+#: what the estimate functions accept as the bound: an :class:`ErrorBound` or a ``beta`` alone.
+BoundLike = float | Sequence[float] | np.ndarray | ErrorBound
+
+
 @dataclass
 class ErrorEstimate:
     """Per-point parts of ``eps_beta`` (all ``(N,)`` except ``u`` ``(N, m)``)."""
 
     u: np.ndarray
     residual: np.ndarray  # ||phi(pi(x)) - x||
-    bound: np.ndarray  # sqrt(sum beta_i^2 s_i(pi(x))^2)
+    bound: np.ndarray  # ||beta * s(pi(x)) + floor|| (floor 0: sqrt(sum beta_i^2 s_i^2))
 
     @property
     def eps(self) -> np.ndarray:
@@ -65,12 +108,15 @@ def error_estimate(
     x: FloatArray,
     inverse: InverseModel,
     forward: ForwardModel,
-    beta: float | Sequence[float] | np.ndarray,
+    beta: BoundLike,
     device: str = "cpu",
 ) -> ErrorEstimate:
-    """``eps_beta`` (5.71) at the rows of ``x`` ``(N, d)``, in chunks of :data:`CHUNK`."""
+    """``eps_beta`` (5.71) at the rows of ``x`` ``(N, d)``, in chunks of :data:`CHUNK`.
+
+    ``beta``: a ``beta`` (scalar or ``(d,)``) or an :class:`ErrorBound` (``beta`` and a floor).
+    """
     x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-    beta2 = as_tensor(beta_vector(beta, x.shape[1]) ** 2, device)
+    bound = ErrorBound.of(beta, x.shape[1])
     us, residuals, bounds = [], [], []
     for start in range(0, len(x), CHUNK):
         xt = as_tensor(x[start : start + CHUNK], device)
@@ -78,7 +124,7 @@ def error_estimate(
         phi, s = forward.predict_with_error_scale(u)
         us.append(u.cpu().numpy())
         residuals.append(torch.linalg.vector_norm(phi - xt, dim=-1).cpu().numpy())
-        bounds.append(torch.sqrt((beta2 * s**2).sum(-1)).cpu().numpy())
+        bounds.append(bound.norm(s).cpu().numpy())
     if not us:
         empty = np.zeros(0)
         return ErrorEstimate(np.zeros((0, 0)), empty, empty)
@@ -100,7 +146,7 @@ def reachable_mask(
     points: np.ndarray,
     inverse: InverseModel,
     forward: ForwardModel,
-    beta: np.ndarray,
+    beta: BoundLike,
     c: float,
     device: str = "cpu",
     residuals: np.ndarray | None = None,
@@ -151,6 +197,7 @@ class GridExplorationContext:
         past_targets: previously chosen targets ``D_XT`` ``(k, d)``, oldest first.
         inverse, forward: the current models (for ``eps_beta``).
         beta: the RKHS-norm bound used for exploration.
+        floor: the bound's jitter floor ``(d,)`` (:class:`ErrorBound`); ``None`` = 0, the thesis's bound.
         c, trust_radius, target_separation, target_memory: the method settings
             (x units and counts; thesis 6.1).
         rng: the explorer's generator.
@@ -179,11 +226,17 @@ class GridExplorationContext:
     plant: Plant | None = None
     device: str = "cpu"
     unsettled_u: np.ndarray | None = None
+    floor: np.ndarray | None = None
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ pieces
+    @property
+    def bound(self) -> ErrorBound:
+        """``beta`` and ``floor`` as the :class:`ErrorBound` of the estimate."""
+        return ErrorBound.of(self.beta, self.grid.shape[1], self.floor)
+
     def estimate(self, points: np.ndarray) -> ErrorEstimate:
-        return error_estimate(points, self.inverse, self.forward, self.beta, self.device)
+        return error_estimate(points, self.inverse, self.forward, self.bound, self.device)
 
     def distance_to_data(self) -> np.ndarray:
         """``dist(x, D_X)`` for every grid point ``(G,)`` (cached)."""
@@ -212,7 +265,7 @@ class GridExplorationContext:
         """
         if "reachable" not in self._cache:
             self._cache["reachable"] = reachable_mask(
-                self.grid, self.inverse, self.forward, self.beta, self.c, self.device, self.grid_residual()
+                self.grid, self.inverse, self.forward, self.bound, self.c, self.device, self.grid_residual()
             )
         reachable: np.ndarray = self._cache["reachable"]
         return reachable

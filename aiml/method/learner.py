@@ -22,9 +22,16 @@ import numpy as np
 import torch
 
 from aiml.errors import UsageError
-from aiml.method.estimate import GridExplorationContext, as_tensor, beta_vector, error_estimate, reachable_mask
+from aiml.method.estimate import (
+    ErrorBound,
+    GridExplorationContext,
+    as_tensor,
+    beta_vector,
+    error_estimate,
+    reachable_mask,
+)
 from aiml.method.objective import InverseObjective, training_points
-from aiml.protocols import CalibratesBound, CommandProposal, HasState
+from aiml.protocols import CalibratesBound, CalibratesBoundFloor, CommandProposal, HasState
 from aiml.store.schema import Phase
 from aiml.types import Outcome
 
@@ -83,6 +90,8 @@ class ActiveLearner:
         self.d, self.m = problem.d, problem.m
         self._check_beta_support()
         self.beta, self.beta_explore = self._initial_beta(), self._initial_beta()
+        self.floor = np.zeros(self.d)  # the bound's jitter floor (x units), with beta when calibrated
+        self.floor_explore = np.zeros(self.d)
         self.refresh_beta()
         self.integral_grid = problem.bounding_box.grid(method.integral_grid)
         self.explore_grid = problem.bounding_box.grid(method.explore_grid)
@@ -106,6 +115,12 @@ class ActiveLearner:
                 "method.beta: 'auto' needs a forward model that calibrates its bound (CalibratesBound, e.g. krr); "
                 "set method.beta to a number or one number per output"
             )
+        if wants and self.method.bound_floor > 0 and not isinstance(self.plugins.forward, CalibratesBoundFloor):
+            raise UsageError(
+                "method.bound_floor > 0 needs a forward model that calibrates a floor (CalibratesBoundFloor, "
+                "e.g. krr); "
+                "set method.bound_floor = 0"
+            )
 
     def _initial_beta(self) -> np.ndarray:
         """``beta`` before there are data to calibrate on: half the bounding box's width per output.
@@ -116,18 +131,37 @@ class ActiveLearner:
         return 0.5 * np.asarray(self.plugins.problem.bounding_box.width, dtype=np.float64)
 
     def refresh_beta(self) -> None:
-        """Set ``beta`` and ``beta_explore``: fixed values as configured, or ``'auto'`` from the forward model."""
-        calibrated = None
+        """Set ``beta``, ``beta_explore`` and the floor: fixed as configured, or ``'auto'`` from the forward model.
+
+        The floor is calibrated with ``beta`` (``method.bound_floor > 0``) and applies wherever the
+        calibrated ``beta`` does; a fixed ``beta`` has no floor (the thesis's bound).
+        """
+        calibrated, floor = None, None
         if self._auto(self.method.beta) or self._auto(self.method.beta_explore):
-            calibrated = self.plugins.forward.calibrated_beta(self.method.bound_coverage)
+            forward = self.plugins.forward
+            if self.method.bound_floor > 0 and isinstance(forward, CalibratesBoundFloor):
+                pair = forward.calibrated_bound(self.method.bound_coverage, self.method.bound_floor * self.method.c)
+                if pair is not None:
+                    calibrated, floor = pair
+            else:
+                calibrated = forward.calibrated_beta(self.method.bound_coverage)
         auto_value = self._initial_beta() if calibrated is None else np.asarray(calibrated, dtype=np.float64)
+        auto_floor = np.zeros(self.d) if floor is None else np.asarray(floor, dtype=np.float64)
         beta = self.method.beta
         self.beta = auto_value if beta == "auto" else beta_vector(beta, self.d)
+        self.floor = auto_floor if beta == "auto" else np.zeros(self.d)
         explore = self.method.beta_explore
         if explore is None:
-            self.beta_explore = self.beta
+            self.beta_explore, self.floor_explore = self.beta, self.floor
+        elif explore == "auto":
+            self.beta_explore, self.floor_explore = auto_value, auto_floor
         else:
-            self.beta_explore = auto_value if explore == "auto" else beta_vector(explore, self.d)
+            self.beta_explore, self.floor_explore = beta_vector(explore, self.d), np.zeros(self.d)
+
+    @property
+    def bound(self) -> ErrorBound:
+        """The bound term of the estimate (5.71): ``beta`` and the floor."""
+        return ErrorBound(self.beta, self.floor)
 
     # ------------------------------------------------------------------ ask
     def exploration_context(self) -> GridExplorationContext:
@@ -138,6 +172,7 @@ class ActiveLearner:
             inverse=self.plugins.inverse,
             forward=self.plugins.forward,
             beta=self.beta_explore,
+            floor=self.floor_explore,
             c=self.method.c,
             trust_radius=self.method.trust_radius,
             target_separation=self.method.target_separation,
@@ -162,7 +197,7 @@ class ActiveLearner:
         if isinstance(proposed, CommandProposal):
             return self._command_proposal(proposed, start)
         target = np.asarray(proposed, dtype=np.float64).reshape(self.d)
-        est = error_estimate(target[None], self.plugins.inverse, self.plugins.forward, self.beta, self.device)
+        est = error_estimate(target[None], self.plugins.inverse, self.plugins.forward, self.bound, self.device)
         u = est.u[0]
         phase = PHASE_EXPLORE
         if self.n_rows < self.method.n_noisy:
@@ -179,13 +214,13 @@ class ActiveLearner:
         return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start)
 
     def _command_proposal(self, proposed: CommandProposal, start: float) -> Proposal:
-        """A command chosen by the explorer: clipped to the limits; its estimate is the bound ``||beta s(u)||``."""
+        """A command chosen by the explorer: clipped to the limits; its estimate is the bound ``||beta s(u) + f||``."""
         limits = self.plugins.problem.limits
         u = np.clip(np.asarray(proposed.u, dtype=np.float64).reshape(self.m), limits.low_array, limits.high_array)
         target = np.asarray(proposed.predicted_x, dtype=np.float64).reshape(self.d)
         with torch.no_grad():
-            s = self.plugins.forward.error_scale(as_tensor(u[None], self.device)).cpu().numpy()[0]
-        bound = float(np.sqrt(np.sum((self.beta * s) ** 2)))
+            s = self.plugins.forward.error_scale(as_tensor(u[None], self.device))
+        bound = float(self.bound.norm(s)[0])
         return Proposal(u, target, PHASE_COMMAND, bound, time.perf_counter() - start)
 
     # ------------------------------------------------------------------ tell
@@ -210,14 +245,14 @@ class ActiveLearner:
             self.last_reachable = reachable
             points = training_points(self.integral_grid, reachable, np.asarray(self.data_x), self.method.use_integral)
             objective = InverseObjective(
-                self.plugins.forward, self.beta, self.method.eta, self.d, self.method.use_bound, self.device
+                self.plugins.forward, self.bound, self.method.eta, self.d, self.method.use_bound, self.device
             )
             loss = self.plugins.inverse.train(objective, as_tensor(points, self.device), self.method.epochs)
         return Update(len(self.data_x), int(self.last_reachable.sum()), loss, time.perf_counter() - start)
 
     def estimate_reachable(self, grid: np.ndarray) -> np.ndarray:
         """``X~_c`` mask on ``grid`` (5.80); the bound term only where the residual is below c."""
-        return reachable_mask(grid, self.plugins.inverse, self.plugins.forward, self.beta, self.method.c, self.device)
+        return reachable_mask(grid, self.plugins.inverse, self.plugins.forward, self.bound, self.method.c, self.device)
 
     # ------------------------------------------------------------------ state
     def state(self) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, Any]]:
@@ -235,6 +270,7 @@ class ActiveLearner:
             "last_reachable": np.flatnonzero(self.last_reachable).tolist(),
             "beta": self.beta.tolist(),
             "beta_explore": self.beta_explore.tolist(),
+            "floor": self.floor.tolist(),
         }
         return states, extra
 

@@ -4,6 +4,9 @@ For training points ``x in X~_c ∪ D_X`` and ``u = pi(x)``::
 
     L = sum_x ||phi(u) - x||^2 + sum_i beta_i^2 s_i(u)^2 + eta ||u||^2        (5.81)
 
+(with a jitter floor ``f``, :class:`~aiml.method.estimate.ErrorBound`, the middle term is
+``sum_i (beta_i s_i(u) + f_i)^2``, the square of the bound the estimate uses.)
+
 The first term makes ``pi`` a right inverse of the learned forward model, the second keeps
 it where the forward model is certain (an upper bound of the true reaching error, Thm
 5.21), the third picks low commands among the infinitely many inverses (Ex. 5.23).
@@ -13,12 +16,10 @@ ablation (6.8.2) is a choice of training points (:func:`training_points`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 import torch
 
-from aiml.method.estimate import as_tensor, beta_vector
+from aiml.method.estimate import BoundLike, ErrorBound
 from aiml.protocols import ForwardModel
 
 
@@ -28,21 +29,21 @@ class InverseObjective:
     def __init__(
         self,
         forward: ForwardModel,
-        beta: float | Sequence[float] | np.ndarray,
+        beta: BoundLike,
         eta: float,
         d: int,
         use_bound: bool = True,
         device: str = "cpu",
     ) -> None:
         self.forward = forward
-        self.beta2 = as_tensor(beta_vector(beta, d) ** 2, device)
+        self.bound = ErrorBound.of(beta, d)
         self.eta = float(eta)
         self.use_bound = use_bound
 
     def __call__(self, u: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         if self.use_bound:
             phi, s = self.forward.predict_with_error_scale(u)
-            bound = (self.beta2 * s**2).sum()
+            bound = (self.bound.terms(s) ** 2).sum()
         else:
             phi, bound = self.forward.predict(u), u.new_zeros(())
         reach = ((phi - x) ** 2).sum()

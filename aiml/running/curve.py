@@ -36,7 +36,7 @@ def evaluate_session(
     """Reach ``targets`` ``(K, d)`` with the session's current inverse: per-target arrays and the record's attrs."""
     learner, plugins = session.learner, session.plugins
     result = reach(
-        plugins.plant, plugins.inverse, plugins.forward, targets, learner.beta, session.resolved.config.run.device
+        plugins.plant, plugins.inverse, plugins.forward, targets, learner.bound, session.resolved.config.run.device
     )
     summary = summarise(result)
     summary.update(
@@ -47,6 +47,7 @@ def evaluate_session(
             "units": plugins.problem.x_units,
             "during_run": during_run,
             "beta": [float(b) for b in learner.beta],
+            "bound_floor": [float(f) for f in learner.floor],
             "bound_coverage_target": float(session.resolved.config.method.bound_coverage),
         }
     )

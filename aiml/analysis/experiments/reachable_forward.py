@@ -54,6 +54,7 @@ class ForwardSweep:
         points_per_dim: int,
         device: str = "cpu",
         chunk: int = CHUNK,
+        floor: np.ndarray | None = None,
     ) -> None:
         if not isinstance(forward, HasKernelCoordinates):
             raise UsageError(
@@ -67,6 +68,7 @@ class ForwardSweep:
         self.m = len(self.low)
         self.d = int(np.asarray(forward.kernel_coordinates(self.low[None])).shape[0])
         self.beta = beta
+        self.floor = np.zeros(self.d) if floor is None else np.asarray(floor, dtype=np.float64)
         self.c = c
         self.device = device
         self.chunk = chunk
@@ -85,7 +87,7 @@ class ForwardSweep:
     def run(
         self, progress: Callable[[float], None] = lambda fraction: None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """``(u, phi(u), sum beta^2 s^2)`` of every certain grid command, and statistics."""
+        """``(u, phi(u), ||beta s + floor||^2)`` of every certain grid command, and statistics."""
         total = float(self.points) ** self.m
         done = 0.0
         pending = [(np.zeros((1, self.m), dtype=np.int64), np.full((1, self.m), self.points - 1, dtype=np.int64))]
@@ -99,8 +101,8 @@ class ForwardSweep:
             leaf = np.all(lo == hi, axis=1)
             rho = self._kernel_radius(lo, hi, u)  # (B, d)
             lower = np.maximum(s - lipschitz_drop(rho), 0.0)
-            certain_q = (self.beta**2 * s**2).sum(-1)
-            hopeless = (self.beta**2 * lower**2).sum(-1) >= self.c**2
+            certain_q = ((self.beta * s + self.floor) ** 2).sum(-1)
+            hopeless = ((self.beta * lower + self.floor) ** 2).sum(-1) >= self.c**2
             volume = np.prod(hi - lo + 1, axis=1).astype(float)
             take = leaf & (certain_q < self.c**2)
             kept_u.append(u[take])
@@ -186,7 +188,13 @@ def reachable_forward(
         if certainty <= 0:
             raise UsageError(f"--c must be positive, got {certainty}")
         sweep = ForwardSweep(
-            plugins.forward, problem.limits, beta, certainty, points_per_dim, session.resolved.config.run.device
+            plugins.forward,
+            problem.limits,
+            beta,
+            certainty,
+            points_per_dim,
+            session.resolved.config.run.device,
+            floor=learner.floor,
         )
         log(f"sweeping {points_per_dim}^{problem.m} = {float(points_per_dim) ** problem.m:.3g} commands")
         start = time.perf_counter()

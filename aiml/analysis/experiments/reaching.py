@@ -50,7 +50,7 @@ def _pi(session: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         np.atleast_2d(x),
         session.plugins.inverse,
         session.plugins.forward,
-        session.learner.beta,
+        session.learner.bound,
         session.resolved.config.run.device,
     )
     return est.u, est.eps

@@ -59,7 +59,7 @@ def state_maps(session: Any, k: int = 120) -> StateMaps:
     grid = box.grid(k)
     learner = session.learner
     est = error_estimate(
-        grid, session.plugins.inverse, session.plugins.forward, learner.beta, session.resolved.config.run.device
+        grid, session.plugins.inverse, session.plugins.forward, learner.bound, session.resolved.config.run.device
     )
     plant = session.plugins.plant
     true_set = true_distance = None

@@ -33,7 +33,7 @@ def test_short_exploration_learns_something(tmp_path):
         explore(session)
         targets = np.array([[0.02, 0.0], [0.0, -0.02], [-0.03, 0.01]])
         result = reach(
-            session.plugins.plant, session.plugins.inverse, session.plugins.forward, targets, session.learner.beta
+            session.plugins.plant, session.plugins.inverse, session.plugins.forward, targets, session.learner.bound
         )
     finally:
         session.close()

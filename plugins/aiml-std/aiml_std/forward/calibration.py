@@ -7,7 +7,8 @@ Two calibrations of ``method.beta = 'auto'`` (``forward.calibration``):
   ``A = G^-1``) normalised by their error scales ``s_-i(u_i)``; per output a quantile of these
   ratios gives the shape, scaled so that the *joint* condition of (5.71) holds at the same share
   of the points. An empirical (conformal-style) calibration, not the worst-case guarantee of
-  Thm 4.16.
+  Thm 4.16. With a floor (:func:`loo_beta_floor`, ``method.bound_floor > 0``) the bound is
+  ``||beta * s + f||``: a per-output floor ``f_j <= max_floor`` chosen with ``beta_j``.
 - ``'noise-aware'`` (:func:`noise_aware_beta`): the bound for noisy observations of Fiedler,
   Scherer & Trimpe 2021 (Thm 1), ``beta_j = B_j + a_j sqrt(ln det(I + K / sigma^2) + 2 ln(1/delta))``
   with ``B_j = beta_margin ||phi_j||_H`` (4.16), used with the GP error scale (4.42).
@@ -26,10 +27,20 @@ import torch
 from aiml.types import FloatArray
 from aiml_std.forward.factor import Group
 
-__all__ = ["MIN_CALIBRATION_POINTS", "loo_beta", "loo_residuals", "noise_aware_beta"]
+__all__ = [
+    "FLOOR_QUANTILES",
+    "MIN_CALIBRATION_POINTS",
+    "loo_beta",
+    "loo_beta_floor",
+    "loo_residuals",
+    "noise_aware_beta",
+]
 
 #: fewest data points from which calibrated_beta gives a value.
 MIN_CALIBRATION_POINTS = 10
+
+#: quantiles of ``|r_.j|`` tried as the floor ``f_j`` (with 0 and ``max_floor``) by :func:`loo_beta_floor`.
+FLOOR_QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9)
 
 
 def loo_residuals(groups: list[Group], n: int, d: int) -> tuple[FloatArray, FloatArray]:
@@ -66,6 +77,45 @@ def loo_beta(resid: FloatArray, scale: FloatArray, coverage: float, margin: floa
     joint = np.linalg.norm(resid, axis=1) / np.sqrt(((shape * scale) ** 2).sum(1))
     factor = float(np.quantile(joint, coverage))
     return margin * factor * shape
+
+
+def loo_beta_floor(
+    resid: FloatArray, scale: FloatArray, coverage: float, margin: float, max_floor: float
+) -> tuple[FloatArray, FloatArray]:
+    """``(beta, floor)`` ``(d,)`` each for the bound ``||beta * s + floor||``, from leave-one-out residuals.
+
+    Where outcomes jitter by a little at nearly equal commands, the ratios ``|r_ij| / s_ij`` of
+    :func:`loo_beta` are largest at the points with the smallest ``s`` (a tiny ``s`` divides a
+    jitter-sized residual), and ``beta`` grows everywhere to cover them. Here, per output, each
+    candidate floor ``f`` (0, the :data:`FLOOR_QUANTILES` of ``|r_.j|`` below ``max_floor``, and
+    ``max_floor``) gets the shape ``b(f)``, the ``coverage``-quantile of ``max(|r_ij| - f, 0) / s_ij``,
+    and the pair of the smallest mean bound ``mean_i(b s_ij + f)`` over the data is kept. Then, the
+    floor fixed, ``beta`` is scaled by the smallest factor ``t`` for which the joint condition
+    ``||r_i|| <= ||t beta * s_i + floor||`` holds at ``coverage`` of the points, and by ``margin``.
+    The floor is never larger than ``max_floor`` (the core passes a share of ``c``); with
+    ``max_floor = 0`` this is :func:`loo_beta`. Empirical, like :func:`loo_beta`.
+    """
+    if max_floor <= 0:
+        return loo_beta(resid, scale, coverage, margin), np.zeros(resid.shape[1])
+    abs_r = np.abs(resid)
+    d = resid.shape[1]
+    shape, floor = np.zeros(d), np.zeros(d)
+    for j in range(d):  # d outputs (2-3), each vectorised over the points and the candidate floors
+        quantiles = np.quantile(abs_r[:, j], FLOOR_QUANTILES)
+        candidates = np.unique(np.concatenate([[0.0, max_floor], quantiles[quantiles < max_floor]]))
+        excess = np.maximum(abs_r[:, j][None, :] - candidates[:, None], 0.0) / scale[:, j][None, :]
+        b = np.quantile(excess, coverage, axis=1)  # (F,)
+        cost = b * scale[:, j].mean() + candidates
+        best = int(np.argmin(cost))
+        shape[j], floor[j] = b[best], candidates[best]
+    shape = np.maximum(shape, 1e-6 * max(float(shape.max()), 1e-12))
+    # the smallest t_i with ||t a_i + f|| >= ||r_i||, a_i = shape * s_i: the root of a quadratic in t
+    a = shape * scale
+    aa, af, ff = (a * a).sum(1), (a * floor).sum(1), float((floor * floor).sum())
+    rr = (resid * resid).sum(1)
+    t = (-af + np.sqrt(np.maximum(af * af - aa * (ff - rr), 0.0))) / aa
+    factor = float(np.quantile(np.maximum(t, 0.0), coverage))
+    return margin * factor * shape, floor
 
 
 def noise_aware_beta(

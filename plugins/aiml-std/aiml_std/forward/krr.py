@@ -41,7 +41,13 @@ from aiml.protocols import PluginContext, StateDict
 from aiml.types import FloatArray
 from aiml_std.forward import factor
 from aiml_std.forward.autofit import AutoFit
-from aiml_std.forward.calibration import MIN_CALIBRATION_POINTS, loo_beta, loo_residuals, noise_aware_beta
+from aiml_std.forward.calibration import (
+    MIN_CALIBRATION_POINTS,
+    loo_beta,
+    loo_beta_floor,
+    loo_residuals,
+    noise_aware_beta,
+)
 from aiml_std.forward.factor import Group
 from aiml_std.forward.hyperfit import Hyperparameters, warp
 from aiml_std.forward.kernels import gaussian_kernel, kernel_query, row_quadratic_form
@@ -316,13 +322,9 @@ class KernelRidgeForward:
     def calibrated_beta(self, coverage: float) -> FloatArray | None:
         """``beta`` ``(d,)`` chosen from the data so that the error estimate covers what it must.
 
-        ``calibration = 'loo'`` (:func:`~aiml_std.forward.calibration.loo_beta`): the ``coverage``-quantiles
-        of the leave-one-out ratios ``|x_ij - phi_-i,j(u_i)| / s_-i,j(u_i)``, scaled so that the joint
-        condition of (5.71) holds at the same share of the points, times ``beta_margin``: an empirical
-        (conformal-style) calibration, not the worst-case guarantee of Thm 4.16.
-        ``calibration = 'noise-aware'`` (:func:`~aiml_std.forward.calibration.noise_aware_beta`): the bound
-        of Fiedler, Scherer & Trimpe 2021 (Thm 1) with ``B_j = beta_margin ||phi_j||_H`` (4.16), used with
-        the GP error scale. ``None`` while there are fewer than 10 points (nothing to calibrate on).
+        ``calibration = 'loo'``: :func:`~aiml_std.forward.calibration.loo_beta` (empirical, conformal-style,
+        not the worst-case guarantee of Thm 4.16); ``'noise-aware'``: Fiedler, Scherer & Trimpe 2021
+        (Thm 1), :func:`~aiml_std.forward.calibration.noise_aware_beta`. ``None`` below 10 points.
         """
         if self._n < MIN_CALIBRATION_POINTS:
             return None
@@ -333,6 +335,20 @@ class KernelRidgeForward:
             return noise_aware_beta(self._groups, self._n, self._X, self._mean, norms, margin, self.config.delta)
         resid, scale = self.loo_residuals()
         return loo_beta(resid, scale, coverage, margin)
+
+    def calibrated_bound(self, coverage: float, max_floor: float) -> tuple[FloatArray, FloatArray] | None:
+        """``(beta, floor)`` for the bound ``||beta * s + floor||``, ``floor_j <= max_floor`` (``method.bound_floor``).
+
+        ``'loo'``: :func:`~aiml_std.forward.calibration.loo_beta_floor`; ``'noise-aware'`` has no floor (its
+        ``beta`` already covers the noise). ``None`` while there are fewer than 10 points.
+        """
+        if self._n < MIN_CALIBRATION_POINTS:
+            return None
+        if self._noise_aware:
+            beta = self.calibrated_beta(coverage)
+            return None if beta is None else (beta, np.zeros(self._d))
+        resid, scale = self.loo_residuals()
+        return loo_beta_floor(resid, scale, coverage, self.config.beta_margin, max_floor)
 
     # ------------------------------------------------------------------ queries
 
