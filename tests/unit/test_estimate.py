@@ -120,3 +120,75 @@ def test_reachable_mask_skips_the_bound_only_where_it_cannot_change_the_answer(m
     for c in (0.05, 0.2, 1.0):
         full = error_estimate(x, inverse, forward, beta).eps < c
         assert np.array_equal(reachable_mask(x, inverse, forward, beta, c), full)
+
+
+def test_a_zero_floor_is_the_thesis_bound_and_a_floor_adds_at_most_its_norm(models):
+    """``ErrorBound``: ``floor = 0`` gives ``sqrt(sum beta_j^2 s_j^2)`` (5.71) exactly; a floor ``f`` adds
+    between 0 and ``||f||`` (triangle inequality), and the reachable set can only shrink."""
+    from aiml.method.estimate import ErrorBound, reachable_mask
+
+    forward, inverse, _, _ = models
+    x = PROBLEM.bounding_box.grid(9)
+    plain = error_estimate(x, inverse, forward, [2.0, 1.0])
+    zero = error_estimate(x, inverse, forward, ErrorBound.of([2.0, 1.0], 2, np.zeros(2)))
+    assert np.array_equal(plain.bound, zero.bound)
+    floor = np.array([0.05, 0.2])
+    floored = error_estimate(x, inverse, forward, ErrorBound.of([2.0, 1.0], 2, floor))
+    assert np.all(floored.bound >= plain.bound - 1e-15)
+    assert np.all(floored.bound <= plain.bound + np.linalg.norm(floor) + 1e-15)
+    assert np.any(floored.bound > plain.bound + 0.01)
+    wide = reachable_mask(x, inverse, forward, np.array([2.0, 1.0]), 1.0)
+    narrow = reachable_mask(x, inverse, forward, ErrorBound.of([2.0, 1.0], 2, floor), 1.0)
+    assert not np.any(narrow & ~wide) and narrow.sum() < wide.sum()
+    with pytest.raises(ValueError, match="floor"):
+        ErrorBound.of([2.0, 1.0], 2, np.array([-0.1, 0.0]))
+
+
+def test_the_objective_uses_the_square_of_the_floored_bound(models):
+    """(5.81) with a floor: the bound term is ``sum (beta_j s_j + f_j)^2``, the square of what the estimate uses."""
+    import torch
+
+    from aiml.method.estimate import ErrorBound
+    from aiml.method.objective import InverseObjective
+
+    forward, _, U, X = models
+    u, x = torch.as_tensor(U[:7] + 0.05), torch.as_tensor(X[:7])
+    beta, floor = np.array([2.0, 1.0]), np.array([0.05, 0.2])
+    with torch.no_grad():
+        phi, s = (t.numpy() for t in forward.predict_with_error_scale(u))
+        got = float(InverseObjective(forward, ErrorBound.of(beta, 2, floor), eta=0.0, d=2)(u, x))
+        plain = float(InverseObjective(forward, beta, eta=0.0, d=2)(u, x))
+    reach = ((phi - X[:7]) ** 2).sum()
+    assert got == pytest.approx(reach + ((beta * s + floor) ** 2).sum(), rel=1e-12)
+    assert plain == pytest.approx(reach + ((beta * s) ** 2).sum(), rel=1e-12)
+
+
+def test_a_floor_needs_a_forward_model_that_calibrates_one(models):
+    """``method.bound_floor > 0`` with a forward model that calibrates ``beta`` but no floor is a clear
+    usage error at start, not a silent bound without a floor."""
+    from aiml.errors import UsageError
+    from aiml.method.learner import ActiveLearner
+    from aiml.running.assemble import Plugins
+    from aiml.running.config import MethodConfig
+    from aiml.testing.fakes import RandomGridExplorer, TwoLinkFakePlant
+
+    forward, inverse, _, _ = models
+
+    class BetaOnly:  # calibrates beta (CalibratesBound) but has no calibrated_bound
+        def __getattr__(self, name):
+            return getattr(forward, name)
+
+        def calibrated_beta(self, coverage):
+            return np.array([1.0, 1.0])
+
+    ctx = PluginContext(rng=np.random.default_rng(0), problem=PROBLEM)
+    plant = TwoLinkFakePlant(TwoLinkFakePlant.Config(), ctx)
+    problem = Problem(limits=plant.limits, bounding_box=plant.bounding_box)
+    explorer = RandomGridExplorer(RandomGridExplorer.Config(), ctx)
+    from aiml.running.assemble import seed_streams
+
+    plugins = Plugins(plant, BetaOnly(), inverse, explorer, problem, seed_streams(0))
+    ActiveLearner(plugins, MethodConfig(beta="auto", bound_floor=0.0))  # the plain calibration is fine
+    with pytest.raises(UsageError, match=r"method.bound_floor > 0 needs a forward model that calibrates a floor"):
+        ActiveLearner(plugins, MethodConfig(beta="auto", bound_floor=0.05))
+    ActiveLearner(plugins, MethodConfig(beta=2.0, bound_floor=0.05))  # a fixed beta has no floor to calibrate

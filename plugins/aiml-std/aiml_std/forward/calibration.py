@@ -87,22 +87,23 @@ def loo_beta_floor(
     Where outcomes jitter by a little at nearly equal commands, the ratios ``|r_ij| / s_ij`` of
     :func:`loo_beta` are largest at the points with the smallest ``s`` (a tiny ``s`` divides a
     jitter-sized residual), and ``beta`` grows everywhere to cover them. Here, per output, each
-    candidate floor ``f`` (0, the :data:`FLOOR_QUANTILES` of ``|r_.j|`` below ``max_floor``, and
-    ``max_floor``) gets the shape ``b(f)``, the ``coverage``-quantile of ``max(|r_ij| - f, 0) / s_ij``,
+    candidate floor ``f`` (0, the :data:`FLOOR_QUANTILES` of ``|r_.j|`` below ``max_floor / margin``, and
+    ``max_floor / margin``) gets the shape ``b(f)``, the ``coverage``-quantile of ``max(|r_ij| - f, 0) / s_ij``,
     and the pair of the smallest mean bound ``mean_i(b s_ij + f)`` over the data is kept. Then, the
     floor fixed, ``beta`` is scaled by the smallest factor ``t`` for which the joint condition
-    ``||r_i|| <= ||t beta * s_i + floor||`` holds at ``coverage`` of the points, and by ``margin``.
-    The floor is never larger than ``max_floor`` (the core passes a share of ``c``); with
+    ``||r_i|| <= ||t beta * s_i + floor||`` holds at ``coverage`` of the points; then both are
+    multiplied by ``margin``. The floor is never larger than ``max_floor`` (the core passes a share of ``c``); with
     ``max_floor = 0`` this is :func:`loo_beta`. Empirical, like :func:`loo_beta`.
     """
     if max_floor <= 0:
         return loo_beta(resid, scale, coverage, margin), np.zeros(resid.shape[1])
     abs_r = np.abs(resid)
     d = resid.shape[1]
+    cap = max_floor / margin  # the margin scales the floor too
     shape, floor = np.zeros(d), np.zeros(d)
     for j in range(d):  # d outputs (2-3), each vectorised over the points and the candidate floors
         quantiles = np.quantile(abs_r[:, j], FLOOR_QUANTILES)
-        candidates = np.unique(np.concatenate([[0.0, max_floor], quantiles[quantiles < max_floor]]))
+        candidates = np.unique(np.concatenate([[0.0, cap], quantiles[quantiles < cap]]))
         excess = np.maximum(abs_r[:, j][None, :] - candidates[:, None], 0.0) / scale[:, j][None, :]
         b = np.quantile(excess, coverage, axis=1)  # (F,)
         cost = b * scale[:, j].mean() + candidates
@@ -115,7 +116,7 @@ def loo_beta_floor(
     rr = (resid * resid).sum(1)
     t = (-af + np.sqrt(np.maximum(af * af - aa * (ff - rr), 0.0))) / aa
     factor = float(np.quantile(np.maximum(t, 0.0), coverage))
-    return margin * factor * shape, floor
+    return margin * factor * shape, margin * floor
 
 
 def noise_aware_beta(
