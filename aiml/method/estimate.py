@@ -82,7 +82,8 @@ class ErrorBound:
 
     def norm(self, s: torch.Tensor) -> torch.Tensor:
         """``||beta * s + floor||`` ``(...,)`` over the last axis."""
-        return torch.linalg.vector_norm(self.terms(s), dim=-1)
+        norm: torch.Tensor = torch.linalg.vector_norm(self.terms(s), dim=-1)
+        return norm
 
 
 #: what the estimate functions accept as the bound: an :class:`ErrorBound` or a ``beta`` alone.
