@@ -87,36 +87,38 @@ def loo_beta_floor(
     Where outcomes jitter by a little at nearly equal commands, the ratios ``|r_ij| / s_ij`` of
     :func:`loo_beta` are largest at the points with the smallest ``s`` (a tiny ``s`` divides a
     jitter-sized residual), and ``beta`` grows everywhere to cover them. Here, per output, each
-    candidate floor ``f`` (0, the :data:`FLOOR_QUANTILES` of ``|r_.j|`` below ``max_floor / margin``, and
-    ``max_floor / margin``) gets the shape ``b(f)``, the ``coverage``-quantile of ``max(|r_ij| - f, 0) / s_ij``,
-    and the pair of the smallest mean bound ``mean_i(b s_ij + f)`` over the data is kept. Then, the
-    floor fixed, ``beta`` is scaled by the smallest factor ``t`` for which the joint condition
-    ``||r_i|| <= ||t beta * s_i + floor||`` holds at ``coverage`` of the points; then both are
-    multiplied by ``margin``. The floor is never larger than ``max_floor`` (the core passes a share of ``c``); with
-    ``max_floor = 0`` this is :func:`loo_beta`. Empirical, like :func:`loo_beta`.
+    candidate floor ``f`` (0 and the :data:`FLOOR_QUANTILES` of ``|r_.j|``, at most the median and
+    at most ``max_floor``) gets the shape ``b(f)``, the ``coverage``-quantile of
+    ``max(|r_ij| - f, 0) / s_ij``, and the pair of the smallest mean bound ``mean_i(b s_ij + f)`` over
+    the data is kept. A floor of at most the median leaves at least half of the residuals to
+    determine ``b``, so the bound keeps growing with ``s`` away from the data (a floor alone would
+    trust the forward model's extrapolation). Then the whole bound is scaled by the factor ``t``,
+    the ``coverage``-quantile of ``||r_i|| / ||b * s_i + f||`` (the joint condition of (5.71)), and by
+    ``margin``. Where ``margin t f`` would exceed ``max_floor`` the floors are shrunk and the
+    pair recomputed, so the floor never exceeds ``max_floor`` (the core passes a share of ``c``).
+    With ``max_floor = 0`` this is :func:`loo_beta`. Empirical, like :func:`loo_beta`.
     """
-    if max_floor <= 0:
-        return loo_beta(resid, scale, coverage, margin), np.zeros(resid.shape[1])
-    abs_r = np.abs(resid)
     d = resid.shape[1]
-    cap = max_floor / margin  # the margin scales the floor too
-    shape, floor = np.zeros(d), np.zeros(d)
-    for j in range(d):  # d outputs (2-3), each vectorised over the points and the candidate floors
-        quantiles = np.quantile(abs_r[:, j], FLOOR_QUANTILES)
-        candidates = np.unique(np.concatenate([[0.0, cap], quantiles[quantiles < cap]]))
-        excess = np.maximum(abs_r[:, j][None, :] - candidates[:, None], 0.0) / scale[:, j][None, :]
-        b = np.quantile(excess, coverage, axis=1)  # (F,)
-        cost = b * scale[:, j].mean() + candidates
-        best = int(np.argmin(cost))
-        shape[j], floor[j] = b[best], candidates[best]
-    shape = np.maximum(shape, 1e-6 * max(float(shape.max()), 1e-12))
-    # the smallest t_i with ||t a_i + f|| >= ||r_i||, a_i = shape * s_i: the root of a quadratic in t
-    a = shape * scale
-    aa, af, ff = (a * a).sum(1), (a * floor).sum(1), float((floor * floor).sum())
-    rr = (resid * resid).sum(1)
-    t = (-af + np.sqrt(np.maximum(af * af - aa * (ff - rr), 0.0))) / aa
-    factor = float(np.quantile(np.maximum(t, 0.0), coverage))
-    return margin * factor * shape, margin * floor
+    if max_floor <= 0:
+        return loo_beta(resid, scale, coverage, margin), np.zeros(d)
+    abs_r = np.abs(resid)
+    cap = np.minimum(np.median(abs_r, axis=0), max_floor / margin)  # (d,)
+    norm_r = np.linalg.norm(resid, axis=1)
+    for _ in range(20):  # each pass shrinks the caps; usually one pass is enough
+        shape, floor = np.zeros(d), np.zeros(d)
+        for j in range(d):  # d outputs (2-3), each vectorised over the points and the candidate floors
+            quantiles = np.quantile(abs_r[:, j], FLOOR_QUANTILES)
+            candidates = np.unique(np.concatenate([[0.0, cap[j]], quantiles[quantiles < cap[j]]]))
+            excess = np.maximum(abs_r[:, j][None, :] - candidates[:, None], 0.0) / scale[:, j][None, :]
+            b = np.quantile(excess, coverage, axis=1)  # (F,)
+            best = int(np.argmin(b * scale[:, j].mean() + candidates))
+            shape[j], floor[j] = b[best], candidates[best]
+        shape = np.maximum(shape, 1e-6 * max(float(shape.max()), 1e-12))
+        factor = margin * float(np.quantile(norm_r / np.linalg.norm(shape * scale + floor, axis=1), coverage))
+        if factor * floor.max() <= max_floor * (1 + 1e-12):
+            return factor * shape, factor * floor
+        cap = np.minimum(cap, 0.999 * max_floor / factor)
+    return loo_beta(resid, scale, coverage, margin), np.zeros(d)
 
 
 def noise_aware_beta(
