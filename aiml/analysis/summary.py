@@ -94,15 +94,27 @@ def run_record(path: Path, targets: str | None, levels: list[float] | None = Non
     }
 
 
-def summarize(paths: list[Path], targets: str | None = None, levels: list[float] | None = None) -> dict[str, Any]:
-    """Mean and std over runs of each final statistic, and of the curve at the n all runs share."""
+def read_records(
+    paths: list[Path], targets: str | None = None, levels: list[float] | None = None
+) -> list[dict[str, Any]]:
+    """:func:`run_record` of each path; a run still being written is read from a consistent copy."""
     from aiml.store.snapshot import consistent_copy
 
     records = []
-    for path in paths:  # a run still being written is read from a consistent copy
+    for path in paths:
         with consistent_copy(path) as (readable, _):
             record = run_record(readable, targets, levels)
         records.append({**record, "path": str(path)})
+    return records
+
+
+def summarize(paths: list[Path], targets: str | None = None, levels: list[float] | None = None) -> dict[str, Any]:
+    """Mean and std over runs of each final statistic, and of the curve at the n all runs share."""
+    return aggregate(read_records(paths, targets, levels), targets)
+
+
+def aggregate(records: list[dict[str, Any]], targets: str | None = None) -> dict[str, Any]:
+    """The summary of :func:`summarize` from records of :func:`run_record` (runs of one plant and target set)."""
     plants = {r["plant"] for r in records}
     if len(plants) > 1:
         raise UsageError(f"the runs are of different plants {sorted(plants)}: summarise runs of one plant")

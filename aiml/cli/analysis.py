@@ -148,9 +148,16 @@ def summarize(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
 ) -> None:
-    """Mean +- std over runs (seeds) of the final reaching error and of the learning curve."""
-    from aiml.analysis import summary as summary_module
+    """Mean +- std over runs (seeds) of the final reaching error and of the learning curve.
 
+    Given one sweep folder (``aiml sweep``'s ``--out``), the same per value of each of its axes.
+    """
+    from aiml.analysis import summary as summary_module
+    from aiml.analysis.sweep_summary import is_sweep_folder
+
+    if len(run_files) == 1 and is_sweep_folder(Path(run_files[0])):
+        _summarize_sweep(Path(run_files[0]), targets, out, plot, floats(coverage, "--coverage"), as_json)
+        return
     data = summary_module.summarize(summary_module.expand(run_files), targets, floats(coverage, "--coverage"))
     if out is not None:
         out.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
@@ -192,9 +199,62 @@ def summarize(
         console.print(rows)
 
 
+def _summarize_sweep(
+    folder: Path, targets: str | None, out: Path | None, plot: Path | None, levels: list[float] | None, as_json: bool
+) -> None:
+    """``aiml summarize SWEEPDIR``: one table per axis, a row per value, mean +- std at each evaluated n."""
+    from aiml.analysis.sweep_summary import plot_sweep, shown_n, summarize_sweep
+
+    data = summarize_sweep(folder, targets, levels)
+    if out is not None:
+        out.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    if plot is not None:
+        plot_sweep(data, plot)
+    for name, why in data["missing"].items():
+        stderr_console().print(f"[yellow]note:[/] {name} not summarised: {why}", highlight=False, soft_wrap=True)
+    if as_json:
+        print_json(data)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    from aiml.types import error_scale
+
+    scale, unit = error_scale(data["units"])
+    console = Console()
+    console.print(
+        f"sweep {data['sweep']}: {data['n_runs']} of {data['n_planned']} runs, {data['targets']} mean reaching "
+        f"error ({unit}), mean +- std over the runs with each value",
+        highlight=False,
+    )
+    for axis, rows in data["axes"].items():
+        ns = sorted({n for row in rows if row["n_runs"] for n in row["curve"]["n"]})
+        ns = shown_n(ns)
+        field = data["fields"].get(axis, axis)
+        table = Table(title=axis if field == axis else f"{axis} ({field})")
+        table.add_column("value", no_wrap=True)
+        table.add_column("runs", justify="right")
+        for n in ns:
+            table.add_column(f"n={n}", justify="right", no_wrap=True)
+        table.add_column("bound holds", justify="right")
+        for row in rows:
+            cells = []
+            for n in ns:
+                curve = row.get("curve", {"n": []})
+                if n in curve["n"]:
+                    i = curve["n"].index(n)
+                    mean, std = curve["mean_error"]["mean"][i], curve["mean_error"]["std"][i]
+                    cells.append(f"{mean * scale:.1f} +- {std * scale:.1f}")
+                else:
+                    cells.append("-")
+            holds = row.get("final", {}).get("bound_holds_fraction")
+            table.add_row(row["label"], str(row["n_runs"]), *cells, f"{100 * holds['mean']:.1f} %" if holds else "-")
+        console.print(table)
+
+
 @app.command()
 def experiment(
-    name: Annotated[str, typer.Argument(help="out-of-center, attractor or reachable-forward")],
+    name: Annotated[str, typer.Argument(help="out-of-center, attractor, reachable-forward or hybrid")],
     run_file: Annotated[Path | None, typer.Argument(help="run file (default: the newest under runs/)")] = None,
     out: Annotated[Path | None, typer.Option(help="figure folder (default: <run file without .h5>-<name>)")] = None,
     at: Annotated[
@@ -210,6 +270,21 @@ def experiment(
         float | None,
         typer.Option("--c", help="reachable-forward: error certainty c (plant units; default: the run's method.c)"),
     ] = None,
+    kp: Annotated[float, typer.Option(help="hybrid: feedback gain K_p on l / l_opt (-; thesis 0.1)")] = 0.1,
+    kd: Annotated[float, typer.Option(help="hybrid: feedback gain K_d on dl/dt (s/m; thesis 0.05)")] = 0.05,
+    targets: Annotated[
+        str | None, typer.Option(help="hybrid: reaching targets, a set name or a (K, d) file (default: the run's)")
+    ] = None,
+    max_targets: Annotated[
+        int | None, typer.Option(min=1, help="hybrid: reach at most this many targets, evenly spread (count)")
+    ] = None,
+    pulse_force: Annotated[
+        float, typer.Option(min=0.0, help="hybrid: magnitude of the disturbance pulse at the hand (N)")
+    ] = 10.0,
+    pulse_duration: Annotated[float, typer.Option(min=0.0, help="hybrid: duration of the pulse (s)")] = 0.1,
+    recovery_tol: Annotated[
+        float, typer.Option(min=0.0, help="hybrid: recovery/arrival tolerance around the end point (plant units)")
+    ] = 1e-3,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
 ) -> None:
     """The motor-control experiments of thesis chapter 6; results go into the run file, figures into --out."""
@@ -243,6 +318,13 @@ def experiment(
             size=size,
             points_per_dim=points_per_dim,
             c=c,
+            kp=kp,
+            kd=kd,
+            targets=targets,
+            max_targets=max_targets,
+            pulse_force=pulse_force,
+            pulse_duration=pulse_duration,
+            recovery_tol=recovery_tol,
             log=lambda message: progress.update(task, description=message),
             progress=lambda fraction: progress.update(task, completed=fraction),
         )

@@ -25,7 +25,7 @@ import errno
 import sys
 from typing import Any
 
-from aiml.cli import analysis, inspect_commands, run_commands  # noqa: F401  (register the commands)
+from aiml.cli import analysis, inspect_commands, run_commands, sweep_commands  # noqa: F401  (register the commands)
 from aiml.cli.app import STATE, app, stderr_console
 from aiml.cli.plugin_commands import add_plugin_commands
 from aiml.errors import AimlError, Terminated
