@@ -2,7 +2,7 @@
 
 Implement one and aiml uses it; leave it out and the feature is off or asks for the input
 instead (docs/plugins.md, "Optional capabilities and what they enable"). Plant capabilities
-first, then forward-model ones. All are importable from :mod:`aiml.protocols` as well.
+first, then forward-model ones, then explorer ones. All are importable from :mod:`aiml.protocols` as well.
 """
 
 from __future__ import annotations
@@ -15,13 +15,14 @@ import numpy as np
 from aiml.types import FloatArray, Trajectory
 
 if TYPE_CHECKING:
-    pass
+    from aiml.protocols import ExplorationContext
 
 StateDict = dict[str, np.ndarray]
 
 __all__ = [
     "CalibratesBound",
     "CalibratesBoundFloor",
+    "EstimatesReachableSet",
     "HasConnectionOptions",
     "HasExperimentDefaults",
     "HasKernelCoordinates",
@@ -30,6 +31,7 @@ __all__ = [
     "KnowsTrueReachableSet",
     "RecordsTrajectories",
     "ReportsDiagnostics",
+    "SimulatesFeedback",
 ]
 
 
@@ -55,6 +57,45 @@ class RecordsTrajectories(Protocol):
 
         Returns the motion after the switch until the new equilibrium (or the plant's time limit).
         Does not change where the next :meth:`Plant.apply` starts.
+        """
+        ...
+
+
+@runtime_checkable
+class SimulatesFeedback(Protocol):
+    """Optional plant capability: hybrid control, a held command plus feedback on internal lengths (3.11, 6.5).
+
+    The plant holds ``u(t) = clip(u + K_p L^-1 (l(t) - lambda*) - K_d dl/dt, limits)`` with the
+    feedback closed inside its own dynamics, where ``l`` are internal lengths, one per input (sim-arm:
+    the contractile-element lengths, m) and ``L`` their reference lengths (sim-arm: ``l_CE,opt``).
+    ``lengths_extra`` names the :attr:`Outcome.extras` entry ``(m,)`` in which :meth:`Plant.apply`
+    reports those lengths at equilibrium: the run file keeps it per row, and ``aiml experiment
+    hybrid`` learns ``Lambda: U -> l`` from it (5.102-5.104). Used by ``aiml experiment hybrid``.
+    """
+
+    lengths_extra: str
+
+    def hold_with_feedback(
+        self,
+        u: FloatArray,
+        lam: FloatArray | None,
+        kp: float | FloatArray,
+        kd: float | FloatArray,
+        start: FloatArray | None = None,
+        force: FloatArray | None = None,
+        pulse_start: float = 0.0,
+        pulse_duration: float = 0.0,
+    ) -> Trajectory:
+        """Hold ``u`` ``(m,)`` with feedback towards lengths ``lam`` ``(m,)`` (``None``: open loop) until equilibrium.
+
+        ``kp`` (-) and ``kd`` (s per length unit) are the diagonals of ``K_p``, ``K_d`` (scalars or ``(m,)``).
+        ``start`` is a command ``(m,)``: the plant first settles under it without feedback and ``t = 0``
+        is the switch to ``u``; ``None``: the plant first settles under this closed loop itself, so
+        ``t = 0`` is a hold at its equilibrium. ``force`` is an external force on the plant (sim-arm:
+        ``(2,)`` N at the hand, whatever the outcome), applied from ``pulse_start`` for ``pulse_duration``
+        seconds after ``t = 0``. The equilibrium test starts once the pulse has ended. The returned
+        outcome's extras hold ``trajectory_u`` ``(T, m)``, the command along the way. Does not change
+        where the next :meth:`Plant.apply` starts.
         """
         ...
 
@@ -167,4 +208,23 @@ class HasKernelCoordinates(Protocol):
     def kernel_coordinates(self, u: FloatArray) -> FloatArray:
         """``(d, N, m)``: the rows of ``u`` ``(N, m)`` in the coordinates where the kernel of output j is
         ``exp(-||z - z'||^2 / 2)``; monotone per input, so a box of commands maps to a box."""
+        ...
+
+
+@runtime_checkable
+class EstimatesReachableSet(Protocol):
+    """Optional explorer capability: the explorer's own estimate of the reachable set (thesis 5.8).
+
+    With ``method.training_set = "explorer"`` the inverse is trained over this set instead of ``X~_c``
+    (5.107: the objective of 5.81 summed over the set's integral-grid points and the data); ``X~_c``
+    is still computed and recorded. The GP-classifier explorer's set is ``X_g = {x : g(x) > 0}`` (5.106).
+    """
+
+    def reachable_set(self, ctx: ExplorationContext, points: FloatArray) -> np.ndarray:
+        """Boolean mask ``(N,)``: which rows of ``points`` ``(N, d)`` the explorer deems reachable.
+
+        ``ctx`` is the current iteration's context (the data ``ctx.data_x`` include the newest point);
+        the answer must depend on it alone and must not draw from ``ctx.rng``, so that it is the same
+        after a resume and does not change the explorer's proposals.
+        """
         ...

@@ -8,8 +8,8 @@ names to NumPy arrays (stored as HDF5 datasets; never pickled) and comes back th
 ``load_state_dict``.
 
 The optional capabilities a plugin may add (true reachable set, trajectories, carry-over
-state, connection options, a calibrated bound, ...) live in :mod:`aiml.capabilities` and are
-importable from here too.
+state, connection options, a calibrated bound, an explorer's reachable set, ...) live in
+:mod:`aiml.capabilities` and are importable from here too.
 
 Shapes follow :mod:`aiml.types`: ``u`` ``(m,)`` or ``(N, m)``, ``x`` ``(d,)`` or ``(N, d)``.
 Tensors are float64 (kernel algebra is ill-conditioned: see thesis 5.5.1, calibration).
@@ -26,6 +26,7 @@ import numpy as np
 from aiml.capabilities import (  # re-exported: the optional capabilities
     CalibratesBound,
     CalibratesBoundFloor,
+    EstimatesReachableSet,
     HasConnectionOptions,
     HasExperimentDefaults,
     HasKernelCoordinates,
@@ -34,6 +35,7 @@ from aiml.capabilities import (  # re-exported: the optional capabilities
     KnowsTrueReachableSet,
     RecordsTrajectories,
     ReportsDiagnostics,
+    SimulatesFeedback,
     StateDict,
 )
 from aiml.types import Box, FloatArray, Outcome
@@ -51,6 +53,7 @@ __all__ = [
     "CalibratesBound",
     "CalibratesBoundFloor",
     "CommandProposal",
+    "EstimatesReachableSet",
     "ExplorationContext",
     "Explorer",
     "ForwardModel",
@@ -67,6 +70,7 @@ __all__ = [
     "Problem",
     "RecordsTrajectories",
     "ReportsDiagnostics",
+    "SimulatesFeedback",
     "StateDict",
 ]
 

@@ -31,7 +31,7 @@ from aiml.method.estimate import (
     reachable_mask,
 )
 from aiml.method.objective import InverseObjective, training_points
-from aiml.protocols import CalibratesBound, CalibratesBoundFloor, CommandProposal, HasState
+from aiml.protocols import CalibratesBound, CalibratesBoundFloor, CommandProposal, EstimatesReachableSet, HasState
 from aiml.store.schema import Phase
 from aiml.types import Outcome
 
@@ -89,6 +89,7 @@ class ActiveLearner:
         problem = plugins.problem
         self.d, self.m = problem.d, problem.m
         self._check_beta_support()
+        self._check_training_set()
         self.beta, self.beta_explore = self._initial_beta(), self._initial_beta()
         self.floor = np.zeros(self.d)  # the bound's jitter floor (x units), with beta when calibrated
         self.floor_explore = np.zeros(self.d)
@@ -120,6 +121,14 @@ class ActiveLearner:
                 "method.bound_floor > 0 needs a forward model that calibrates a floor (CalibratesBoundFloor, "
                 "e.g. krr); "
                 "set method.bound_floor = 0"
+            )
+
+    def _check_training_set(self) -> None:
+        if self.method.training_set == "explorer" and not isinstance(self.plugins.explorer, EstimatesReachableSet):
+            raise UsageError(
+                "method.training_set = 'explorer' needs an explorer that estimates the reachable set "
+                "(EstimatesReachableSet, e.g. gp-classifier); "
+                f"{type(self.plugins.explorer).__name__} does not: set method.training_set = 'xc'"
             )
 
     def _initial_beta(self) -> np.ndarray:
@@ -243,12 +252,23 @@ class ActiveLearner:
         if self.data_x:
             reachable = self.estimate_reachable(self.integral_grid)
             self.last_reachable = reachable
-            points = training_points(self.integral_grid, reachable, np.asarray(self.data_x), self.method.use_integral)
+            points = training_points(
+                self.integral_grid, self.training_mask(reachable), np.asarray(self.data_x), self.method.use_integral
+            )
             objective = InverseObjective(
                 self.plugins.forward, self.bound, self.method.eta, self.d, self.method.use_bound, self.device
             )
             loss = self.plugins.inverse.train(objective, as_tensor(points, self.device), self.method.epochs)
         return Update(len(self.data_x), int(self.last_reachable.sum()), loss, time.perf_counter() - start)
+
+    def training_mask(self, reachable: np.ndarray) -> np.ndarray:
+        """The integral-grid points (5.81) runs over: ``reachable`` (``X~_c``), or with ``method.training_set =
+        "explorer"`` the explorer's own estimate (5.107, e.g. the GP classifier's ``X_g``)."""
+        explorer = self.plugins.explorer
+        if self.method.training_set == "explorer" and isinstance(explorer, EstimatesReachableSet):
+            mask = explorer.reachable_set(self.exploration_context(), self.integral_grid)
+            return np.asarray(mask, dtype=bool).reshape(len(self.integral_grid))
+        return reachable
 
     def estimate_reachable(self, grid: np.ndarray) -> np.ndarray:
         """``X~_c`` mask on ``grid`` (5.80); the bound term only where the residual is below c."""

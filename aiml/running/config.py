@@ -124,6 +124,12 @@ class MethodConfig(StrictModel):
     target_memory: int = Field(200, ge=0, description="n_T: how many recent targets d_T applies to (count)")
     use_bound: bool = Field(True, description="keep the error-bound term sum beta^2 s^2 in (5.81); off = ablation 6.1")
     use_integral: bool = Field(True, description="train on X~_c and the data; off = data points only (ablation 6.3)")
+    training_set: Literal["xc", "explorer"] = Field(
+        "xc",
+        description="the set the inverse is trained over (5.81): 'xc' = X~_c (5.80) and the data; 'explorer' = "
+        "the explorer's own reachable-set estimate and the data (5.107; the explorer must provide one, "
+        "EstimatesReachableSet, e.g. gp-classifier's X_g); X~_c is still computed and recorded",
+    )
     skip_unsettled: bool = Field(True, description="keep unsettled outcomes out of the forward model's data")
 
 

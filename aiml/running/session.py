@@ -103,11 +103,13 @@ def create(resolved: Resolved, out: Path) -> Session:
         },
     }
     try:
+        # the learner checks the plugins' capabilities against the settings: refused settings leave no file
+        learner = ActiveLearner(plugins, cfg.method, cfg.run.device)
         store = RunFile.create(out, resolved.as_dict(), meta, plugins.problem.m, plugins.problem.d)
     except Exception:
         plugins.plant.close()
         raise
-    return Session(store, resolved, plugins, ActiveLearner(plugins, cfg.method, cfg.run.device))
+    return Session(store, resolved, plugins, learner)
 
 
 def connection_overrides(raw: dict[str, Any], overrides: Mapping[str, Any]) -> list[str]:

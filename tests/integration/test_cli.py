@@ -111,6 +111,9 @@ def _assert_clean_failure(proc, *needles):
         (["--set", "forward.length_scale=nan"], ["forward.length_scale", "finite number"]),
         (["--set", "method.bounding_box={low=[1,1],high=[0,0]}"], ["method.bounding_box", "low < high"]),
         (["--set", "method.bounding_box={low=[0],high=[1]}"], ["method.bounding_box", "dimensions"]),
+        (["--set", "method.bound_floor=0.9"], ["method.bound_floor", "less than or equal to 0.5"]),
+        # refused by the learner's capability check, after the plugins are built: still no file
+        (["--explorer", "fill-distance", "--set", "method.training_set=explorer"], ["method.training_set"]),
     ],
 )
 def test_bad_explore_input_is_one_line_exit_2_and_no_file(tmp_path, args, needles):

@@ -101,3 +101,49 @@ def test_sim_arm_rows_store_the_equilibrium_extras(sim_arm_run):
     assert {"q", "l_ce", "a", "hand"} <= set(extras)
     assert extras["l_ce"].shape == (30, 6) and np.all(np.isfinite(extras["l_ce"]))
     np.testing.assert_allclose(extras["hand"], samples["x"])  # outcome = "hand"
+
+
+def test_hybrid_compares_reaching_and_disturbances_with_and_without_feedback(run, tmp_path, monkeypatch):
+    """`aiml experiment hybrid` end to end: Lambda from the run's l_ce rows, then (a) grid, (b) pulses, (c) paths."""
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # small fits: two threads spin against each other on a busy machine
+    proc = run_cli("experiment", "hybrid", str(run), "--max-targets", "4", "--out", str(tmp_path / "figs"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["kp"] == 0.1 and summary["kd"] == 0.05  # the thesis's gains (6.11)
+    assert summary["lambda"]["lengths_extra"] == "l_ce" and summary["lambda"]["rows"] >= 20
+    grid = summary["grid"]
+    assert grid["targets"] == "grid137" and grid["count"] == 4
+    with RunFile.open(run) as store:
+        arrays, attrs = store.read_experiment("hybrid")
+    assert attrs["summary"]["grid"]["error_open"] == grid["error_open"]
+    # without feedback the hold is the plain open-loop equilibrium; the feedback moves it only by Lambda's error
+    shift = np.linalg.norm(arrays["grid/reached_hybrid"] - arrays["grid/reached_open"], axis=1)
+    assert np.all(shift < 0.02)
+    np.testing.assert_allclose(
+        arrays["grid/error_open"], np.linalg.norm(arrays["grid/reached_open"] - arrays["grid/targets"], axis=1)
+    )
+    for mode in ("open", "hybrid"):
+        d = summary["disturbance"][mode]
+        assert all(p > 0.005 for p in d["peak_deviation"])  # 10 N for 0.1 s moves the hand visibly
+        assert all(b < 1e-6 for b in d["return_error"])  # and it comes back to the same equilibrium
+        assert all(0.0 < r < 6.0 for r in d["recovery_time_s"])
+        for k in range(1, 5):
+            t = arrays[f"disturbance/{mode}_{k}/t"]
+            assert t[0] == 0.0 and np.allclose(np.diff(t)[:-1], 0.005)  # sampled every 5 ms
+        assert len(summary["out_of_center"][mode]["error"]) == 8
+    _pngs({k: tmp_path / "figs" / f"hybrid_{k}.png" for k in ("grid", "disturbance", "trajectories", "velocity")})
+
+
+def test_hybrid_needs_a_plant_that_simulates_feedback(tmp_path, fast_raw):
+    from aiml.errors import UsageError
+    from aiml.running.assemble import resolve
+    from aiml.running.session import create, explore
+
+    path = tmp_path / "planar.h5"
+    session = create(resolve({**fast_raw, "run": {**fast_raw["run"], "budget": 6}}), path)
+    try:
+        explore(session)
+    finally:
+        session.close()
+    with pytest.raises(UsageError, match="hold_with_feedback"):
+        run_experiment("hybrid", path, tmp_path / "figs")

@@ -7,6 +7,10 @@
   the same equilibrium whatever the start (the attractor property the method assumes, 3.5).
 - ``reachable-forward`` (5.47, 6.32-6.34): the forward-model reachable set
   ``X_c^U = {phi(u) : sum_i beta_i^2 s_i(u)^2 < c^2}`` over a full grid of ``U``, compared with ``X_c``.
+- ``hybrid`` (3.6, 5.7, 6.11): the inverse plus lambda feedback on the internal lengths, with
+  ``Lambda`` learned from the run's equilibria; grid reaching, disturbance rejection and
+  out-of-center paths with and without the feedback (:mod:`.hybrid`; plants that
+  :class:`aiml.protocols.SimulatesFeedback`).
 
 Each stores its results in the run file (``experiments/<name>``) and draws its figures into
 ``--out``. The reaching experiments need a plant that records trajectories
@@ -34,13 +38,19 @@ class ExperimentResult:
 
 
 def _registry() -> dict[str, Callable[..., ExperimentResult]]:
+    from aiml.analysis.experiments.hybrid import hybrid
     from aiml.analysis.experiments.reachable_forward import reachable_forward
     from aiml.analysis.experiments.reaching import attractor, out_of_center
 
-    return {"out-of-center": out_of_center, "attractor": attractor, "reachable-forward": reachable_forward}
+    return {
+        "out-of-center": out_of_center,
+        "attractor": attractor,
+        "reachable-forward": reachable_forward,
+        "hybrid": hybrid,
+    }
 
 
-NAMES = ("out-of-center", "attractor", "reachable-forward")
+NAMES = ("out-of-center", "attractor", "reachable-forward", "hybrid")
 
 
 def run_experiment(name: str, path: Path, out: Path, **options: Any) -> ExperimentResult:

@@ -16,6 +16,8 @@ below refer to it). One module per job:
 - :mod:`.simulate`: consistent initial states, the integration with equilibrium detection and
   the picklable entry point :func:`~.simulate.simulate` used in-process and by worker pools.
 - :mod:`.plant`: the :class:`~.plant.SimArm` plugin (the ``Plant`` protocol).
+- :mod:`.feedback`, :mod:`.hold`: hybrid control, the lambda feedback (6.5) closed inside the ODE,
+  with an optional force pulse at the hand (``SimArm.hold_with_feedback``).
 
 The hooks for tools outside the plant: ``simulate(u, start_state, params, settings) -> SimResult``,
 ``rest_state(params)`` and ``hand_position(q, params)``, all in :mod:`.simulate` (import them from

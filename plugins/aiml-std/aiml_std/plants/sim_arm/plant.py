@@ -22,7 +22,9 @@ from aiml.errors import PlantError, UsageError
 from aiml.protocols import PluginContext
 from aiml.types import Box, FloatArray, Outcome, Trajectory
 from aiml_std.plants.reachable_raster import ReachableRaster
-from aiml_std.plants.sim_arm.params import ArmParams
+from aiml_std.plants.sim_arm.feedback import Feedback
+from aiml_std.plants.sim_arm.hold import Pulse, hold
+from aiml_std.plants.sim_arm.params import ArmParams, derive
 from aiml_std.plants.sim_arm.simulate import U0, SimResult, SimSettings, hand_position, rest_state, simulate_many
 from aiml_std.plants.sim_arm.simulate import simulate as simulate_one
 
@@ -196,6 +198,82 @@ class SimArm:
         q = res.states[:, 0:2]
         x = hand_position(q, self.params) if self.config.outcome == "hand" else q
         return Trajectory(t=np.asarray(res.times, dtype=np.float64), x=np.asarray(x, dtype=np.float64), outcome=out)
+
+    # ------------------------------------------------------------------ hybrid control (SimulatesFeedback)
+
+    #: The extra in which :meth:`apply` reports the lengths the feedback acts on (contractile elements, m).
+    lengths_extra = "l_ce"
+
+    def hold_with_feedback(
+        self,
+        u: FloatArray,
+        lam: FloatArray | None,
+        kp: float | FloatArray,
+        kd: float | FloatArray,
+        start: FloatArray | None = None,
+        force: FloatArray | None = None,
+        pulse_start: float = 0.0,
+        pulse_duration: float = 0.0,
+    ) -> Trajectory:
+        """Hold ``u`` under ``u + K_p L_opt^-1 (l_CE - lam) - K_d dl_CE/dt`` (6.5), clipped to ``[0, 1]``.
+
+        ``lam`` ``(6,)`` (m) are the target CE lengths (``None``: open loop), ``kp`` (-) and ``kd`` (s/m)
+        the gains (scalars or ``(6,)``), ``force`` ``(2,)`` a force (N) at the hand from ``pulse_start``
+        for ``pulse_duration`` s (:class:`aiml.protocols.SimulatesFeedback`). ``start`` is settled from the
+        rest state without feedback; ``None`` settles this closed loop from the open-loop equilibrium of
+        ``u`` first. The motion is sampled every 5 ms (:mod:`.hold`); :attr:`state` is not changed.
+        """
+        command = self._check_commands(u, batch=False)
+        law = Feedback.of(
+            derive(self.params),
+            command,
+            None if lam is None else self._finite(lam, "lam", 6),
+            self._gain(kp, "kp"),
+            self._gain(kd, "kd"),
+        )
+        pulse = None
+        if force is not None:
+            if not (
+                np.isfinite(pulse_start) and pulse_start >= 0 and np.isfinite(pulse_duration) and pulse_duration >= 0
+            ):
+                raise UsageError(
+                    f"sim-arm: pulse start and duration must be >= 0 s, got {pulse_start}, {pulse_duration}"
+                )
+            pulse = Pulse(self._finite(force, "force", 2), float(pulse_start), float(pulse_duration))
+        if start is None:
+            settled = simulate_one(command, self.rest, self.params, self.settings)
+            y0 = hold(law, settled.y, self.params, self.settings).y
+        else:
+            y0 = simulate_one(self._check_commands(start, batch=False), self.rest, self.params, self.settings).y
+        res = hold(law, y0, self.params, self.settings, pulse)
+        sim = SimResult(
+            y=res.y,
+            y_integrated=res.states[-1],
+            t=res.time,
+            settled=res.settled,
+            polished=res.polished,
+            n_steps=res.n_steps,
+            message=res.message,
+        )
+        out = self._outcome(sim)
+        out.extras["trajectory_u"] = res.u
+        q = res.states[:, 0:2]
+        x = hand_position(q, self.params) if self.config.outcome == "hand" else q
+        return Trajectory(t=res.t, x=np.asarray(x, dtype=np.float64), outcome=out)
+
+    @staticmethod
+    def _finite(value: Any, name: str, size: int) -> FloatArray:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+            raise UsageError(f"sim-arm: {name} must be {size} finite numbers, got shape {arr.shape}")
+        return arr
+
+    @staticmethod
+    def _gain(value: Any, name: str) -> FloatArray:
+        arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (6,)) if np.ndim(value) == 0 else np.asarray(value)
+        if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+            raise UsageError(f"sim-arm: gain {name} must be a finite number or 6 of them, got {value!r}")
+        return np.asarray(arr, dtype=np.float64)
 
     def _get_pool(self) -> ProcessPoolExecutor:
         if self._pool is None:

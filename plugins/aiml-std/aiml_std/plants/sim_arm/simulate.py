@@ -46,7 +46,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from aiml_std.plants.sim_arm.dynamics import ACT, DQ, LCE, N_STATE, jacobian, rhs_single
 from aiml_std.plants.sim_arm.params import ArmConstants, ArmParams, derive
 from aiml_std.plants.sim_arm.skeleton import hand
-from aiml_std.plants.sim_arm.statics import initial_state, solve_static, state_from_static
+from aiml_std.plants.sim_arm.statics import Command, initial_state, solve_static, state_from_static
 
 #: The thesis's first command (6.1), in spec muscle order.
 U0 = (0.22, 0.05, 0.12, 0.05, 0.15, 0.12)
@@ -141,8 +141,11 @@ def _atol(settings: SimSettings) -> np.ndarray:
     return np.array([q, q, dq, dq] + [lce] * 6 + [a] * 6)
 
 
-def polish(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndarray | None:
-    """The exact fixed point ``(16,)`` near the settled state ``y``, or ``None`` (see :mod:`.statics`)."""
+def polish(C: ArmConstants, y: np.ndarray, u: Command) -> np.ndarray | None:
+    """The exact fixed point ``(16,)`` near the settled state ``y``, or ``None`` (see :mod:`.statics`).
+
+    ``u`` is the held stimulation or, for a closed loop, the law ``u(l_CE)`` at rest (:mod:`.hold`).
+    """
     radius = np.concatenate(([POLISH_RADIUS_Q] * 2, POLISH_RADIUS_LCE * C.l_opt))
     x = solve_static(C, np.concatenate((y[0:2], y[LCE])), u, tol=POLISH_TOL, radius=radius)
     return None if x is None else state_from_static(C, x, u)

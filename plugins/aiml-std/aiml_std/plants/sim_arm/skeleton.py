@@ -8,6 +8,7 @@ Angles (spec §1): ``phi_s`` shoulder anteversion from the arm hanging down, ``p
 - Euler-Lagrange for the planar double pendulum with gravity (spec §6.2):
   ``M(q) ddq + C(q, dq) + G(q) = R F + tau_lim``.
 - Joint limits: linear damped springs outside the range (spec §6.3).
+- The hand's Jacobian ``J(q)``, for external forces at the hand (``tau = J^T F``).
 
 All functions accept leading batch axes (``q`` is ``(..., 2)``); scalar formulas for the 2x2 mass
 matrix avoid small-matrix NumPy overhead.
@@ -39,6 +40,17 @@ def hand(C: ArmConstants, q: np.ndarray) -> np.ndarray:
     """Hand position (m) ``(..., 2)``: ``x = L1 sin phi_s + L2 sin(phi_s + phi_e)``, ``y = -L1 cos phi_s - ..`` (§1)."""
     s, se = q[..., 0], q[..., 0] + q[..., 1]
     return np.stack((C.L1 * np.sin(s) + C.L2 * np.sin(se), -C.L1 * np.cos(s) - C.L2 * np.cos(se)), axis=-1)
+
+
+def hand_jacobian(C: ArmConstants, q: np.ndarray) -> np.ndarray:
+    """``J(q) = d hand / dq`` (m/rad) ``(..., 2, 2)``, rows ``(x, y)``, columns ``(phi_s, phi_e)``.
+
+    A force ``F`` (N) ``(..., 2)`` at the hand acts on the joints as the torque ``J(q)^T F`` (N m).
+    """
+    s, se = q[..., 0], q[..., 0] + q[..., 1]
+    c1, c2 = C.L1 * np.cos(s), C.L2 * np.cos(se)
+    s1, s2 = C.L1 * np.sin(s), C.L2 * np.sin(se)
+    return np.stack((np.stack((c1 + c2, c2), axis=-1), np.stack((s1 + s2, s2), axis=-1)), axis=-2)
 
 
 def gravity_torque(C: ArmConstants, q: np.ndarray) -> np.ndarray:

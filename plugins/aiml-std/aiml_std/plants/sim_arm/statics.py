@@ -16,6 +16,8 @@ joint stiffness (:func:`joint_stiffness`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -27,6 +29,10 @@ from aiml_std.plants.sim_arm.skeleton import gravity_torque, limit_torque, momen
 #: Scale of the unknowns ``(q rad, l_CE m)`` for steps and convergence tests.
 X_SCALE = np.array([1.0, 1.0] + [0.1] * 6)
 X_SCALE.setflags(write=False)
+
+#: A stimulation ``(6,)``, or a law ``u(l_CE)`` ``(..., 6) -> (..., 6)`` of it at rest: the feedback of
+#: :mod:`.feedback` is a function of ``l_CE`` at a fixed point (``dl_CE = 0`` there).
+Command = np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 
 def equilibrium_lce(q: np.ndarray, u: np.ndarray, params: ArmParams | ArmConstants | None = None) -> np.ndarray:
@@ -69,14 +75,15 @@ def initial_state(
     return np.concatenate((q, np.zeros(2) if dq is None else np.asarray(dq, dtype=np.float64), l_ce, a))
 
 
-def static_residual(C: ArmConstants, x: np.ndarray, u: np.ndarray, torque: np.ndarray | None = None) -> np.ndarray:
+def static_residual(C: ArmConstants, x: np.ndarray, u: Command, torque: np.ndarray | None = None) -> np.ndarray:
     """Residual ``(..., 8)`` of the reduced equilibrium at ``x = (q, l_CE)`` ``(..., 8)``: forces / F_max, torques.
 
-    ``torque`` ``(2,)`` is an extra external joint torque (N m), used to measure stiffness.
+    ``u`` is a stimulation or a law ``u(l_CE)`` (:data:`Command`); ``torque`` ``(2,)`` is an extra
+    external joint torque (N m), used to measure stiffness.
     """
     q, l_ce = x[..., 0:2], x[..., 2:8]
     F_see = see_force(C, np.abs(mtu_lengths(C, q) - l_ce))
-    a = steady_activation(C, u, l_ce)
+    a = steady_activation(C, u(l_ce) if callable(u) else u, l_ce)
     force = (F_see - static_ce_force(C, l_ce, a)) / C.F_max
     R = moment_arms(C, q)
     tau = np.einsum("...ji,...i->...j", R, F_see) + limit_torque(C, q, np.zeros_like(q)) - gravity_torque(C, q)
@@ -85,7 +92,7 @@ def static_residual(C: ArmConstants, x: np.ndarray, u: np.ndarray, torque: np.nd
     return np.concatenate((force, tau), axis=-1)
 
 
-def static_jacobian(C: ArmConstants, x: np.ndarray, u: np.ndarray, torque: np.ndarray | None = None) -> np.ndarray:
+def static_jacobian(C: ArmConstants, x: np.ndarray, u: Command, torque: np.ndarray | None = None) -> np.ndarray:
     """``d residual / dx`` ``(8, 8)`` by central differences, all 16 points in one batched call."""
     h = np.cbrt(np.finfo(np.float64).eps) * np.maximum(np.abs(x), X_SCALE)
     X = np.tile(x, (16, 1))
@@ -99,7 +106,7 @@ def static_jacobian(C: ArmConstants, x: np.ndarray, u: np.ndarray, torque: np.nd
 def solve_static(
     C: ArmConstants,
     x0: np.ndarray,
-    u: np.ndarray,
+    u: Command,
     torque: np.ndarray | None = None,
     tol: float = 1e-13,
     max_iter: int = 30,
@@ -135,9 +142,10 @@ def solve_static(
     return None
 
 
-def state_from_static(C: ArmConstants, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+def state_from_static(C: ArmConstants, x: np.ndarray, u: Command) -> np.ndarray:
     """The full state ``(16,)`` of a reduced equilibrium ``x = (q, l_CE)``: ``dq = 0``, ``a = a_ss(u, l_CE)``."""
-    return np.concatenate((x[0:2], np.zeros(2), x[2:8], steady_activation(C, u, x[2:8])))
+    l_ce = x[2:8]
+    return np.concatenate((x[0:2], np.zeros(2), l_ce, steady_activation(C, u(l_ce) if callable(u) else u, l_ce)))
 
 
 def joint_stiffness(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndarray:
