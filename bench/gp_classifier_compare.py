@@ -1,6 +1,7 @@
-"""The thesis's alternative reachable set (5.8) against the default method on planar-arm (docs/gp-classifier.md).
+"""The thesis's alternative reachable set (5.8) against the default method on a plant (docs/gp-classifier.md).
 
     nice -n 10 .venv/bin/python bench/gp_classifier_compare.py [--out /tmp/gpc] [--budget 300] [--seeds 0 1]
+        [--plant planar-arm] [--set plant.workers=1 ...]
 
 Two variants, each seed a run of ``--budget`` points with grid137 evaluated every 100:
 
@@ -30,7 +31,7 @@ VARIANTS = {
 }
 
 
-def run(path: Path, seed: int, budget: int, options: list[str]) -> None:
+def run(path: Path, plant: str, seed: int, budget: int, options: list[str]) -> None:
     """Explore (or resume) one run file through the CLI, as a user would."""
     from aiml.store.runfile import RunFile
 
@@ -41,7 +42,7 @@ def run(path: Path, seed: int, budget: int, options: list[str]) -> None:
                 return
         cmd = [*aiml, "resume", str(path), "--budget", str(budget), "--quiet"]
     else:
-        cmd = [*aiml, "explore", "--plant", "planar-arm", "--budget", str(budget), "--seed", str(seed)]
+        cmd = [*aiml, "explore", "--plant", plant, "--budget", str(budget), "--seed", str(seed)]
         cmd += ["--eval-every", "100", "--targets", "grid137", "--set", "run.torch_threads=1"]
         cmd += ["--out", str(path), "--quiet", *options]
     print("$", " ".join(cmd[2:]).replace("aiml.cli.main", "aiml"), flush=True)
@@ -98,7 +99,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("/tmp/gpc"))
     parser.add_argument("--budget", type=int, default=300)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--plant", default="planar-arm")
+    parser.add_argument("--set", dest="assignments", action="append", default=[], help="more --set for explore")
     args = parser.parse_args()
+    extra = [word for assignment in args.assignments for word in ("--set", assignment)]
     args.out.mkdir(parents=True, exist_ok=True)
     records: dict[str, dict[int, list[dict[str, float]]]] = {
         "default (X~_c)": {},
@@ -107,8 +111,8 @@ def main() -> None:
     }
     for seed in args.seeds:
         for variant, options in VARIANTS.items():
-            path = args.out / f"planar-{variant}-s{seed}.h5"
-            run(path, seed, args.budget, options)
+            path = args.out / f"{args.plant}-{variant}-s{seed}.h5"
+            run(path, args.plant, seed, args.budget, [*options, *extra])
             for n in range(100, args.budget + 1, 100):
                 scores = measure(path, n)
                 if variant == "default":
@@ -117,7 +121,7 @@ def main() -> None:
                     records["gp-classifier (X_g)"].setdefault(n, []).append(scores["xg"])
                     records["gp-classifier (X~_c)"].setdefault(n, []).append(scores["xc"])
     text = table(records)
-    print(f"planar-arm, seeds {args.seeds}, exploration grid of the runs\n\n{text}")
+    print(f"{args.plant}, seeds {args.seeds}, exploration grid of the runs\n\n{text}")
     (args.out / "compare.md").write_text(text + "\n")
     (args.out / "compare.json").write_text(json.dumps(records, indent=1))
 
