@@ -12,9 +12,11 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from aiml.types import FloatArray, Trajectory
+from aiml.types import Box, FloatArray, Trajectory
 
 if TYPE_CHECKING:
+    import torch
+
     from aiml.protocols import ExplorationContext
 
 StateDict = dict[str, np.ndarray]
@@ -28,7 +30,9 @@ __all__ = [
     "HasKernelCoordinates",
     "HasState",
     "HasTargets",
+    "HasTaskParameters",
     "KnowsTrueReachableSet",
+    "MeasuresStiffness",
     "RecordsTrajectories",
     "ReportsDiagnostics",
     "SimulatesFeedback",
@@ -97,6 +101,20 @@ class SimulatesFeedback(Protocol):
         outcome's extras hold ``trajectory_u`` ``(T, m)``, the command along the way. Does not change
         where the next :meth:`Plant.apply` starts.
         """
+        ...
+
+
+@runtime_checkable
+class MeasuresStiffness(Protocol):
+    """Optional plant capability: the joint stiffness at the equilibrium a command holds (thesis 3.4, 5.6.1).
+
+    ``K = -d tau_ext / d q``: the external joint torque needed to hold the joints statically at
+    ``q + dq`` with the muscles' activations of ``u`` (at rest), differentiated at the equilibrium
+    ``q`` of ``u``. Positive definite where the equilibrium is stable; co-contraction raises it.
+    """
+
+    def stiffness(self, u: FloatArray) -> FloatArray:
+        """``(n_q, n_q)`` joint stiffness (N m / rad) at the static equilibrium of command ``u`` ``(m,)``."""
         ...
 
 
@@ -226,5 +244,28 @@ class EstimatesReachableSet(Protocol):
         ``ctx`` is the current iteration's context (the data ``ctx.data_x`` include the newest point);
         the answer must depend on it alone and must not draw from ``ctx.rng``, so that it is the same
         after a resume and does not change the explorer's proposals.
+        """
+        ...
+
+
+@runtime_checkable
+class HasTaskParameters(Protocol):
+    """Optional inverse-model capability: a parameter-dependent inverse ``pi(x, p)`` (thesis 5.6, (5.93)).
+
+    The inverse takes rows ``(x, p)`` ``(N, d + k)``: ``x`` the target, ``p`` in ``parameter_box``
+    (``k`` dimensions) a task parameter (``mlp-cocontraction``: the stimulation ground level of every
+    muscle, (5.98)). The core then learns and explores in the target space ``bounding box x
+    parameter_box`` (5.92, 5.97): the explorers see ``(x, p)`` rows, the training set is
+    ``X~_c x P~``, the run file stores ``p`` with every sample (``/samples/parameters``).
+    Rows of ``d`` columns mean ``p = parameter_box.low`` (the plain inverse's use: maps, reports).
+    """
+
+    parameter_box: Box
+
+    def ground_command(self, parameters: torch.Tensor) -> torch.Tensor:
+        """The command the regulariser pulls towards for parameters ``(N, k)``: ``(N, m)``.
+
+        The objective's last term is ``eta ||u - ground_command(p)||^2`` ((5.100); ``mlp-cocontraction``:
+        ``p`` in every input, so ``eta ||u - p||^2``); at ``p = 0`` it must be 0, giving (5.81)'s ``eta ||u||^2``.
         """
         ...

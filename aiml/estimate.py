@@ -11,6 +11,7 @@ from aiml.method.estimate import (
     error_estimate,
     fill_distance_bound,
     min_distance,
+    outcome_part,
     reachable_mask,
     residual,
 )
@@ -26,6 +27,7 @@ __all__ = [
     "error_estimate",
     "fill_distance_bound",
     "min_distance",
+    "outcome_part",
     "reachable_mask",
     "residual",
 ]

@@ -5,6 +5,7 @@ from aiml.analysis.evaluate import (
     load_targets,
     reach,
     summarise,
+    task_parameters,
 )
 
 __all__ = [
@@ -12,4 +13,5 @@ __all__ = [
     "load_targets",
     "reach",
     "summarise",
+    "task_parameters",
 ]

@@ -32,7 +32,9 @@ from aiml.capabilities import (  # re-exported: the optional capabilities
     HasKernelCoordinates,
     HasState,
     HasTargets,
+    HasTaskParameters,
     KnowsTrueReachableSet,
+    MeasuresStiffness,
     RecordsTrajectories,
     ReportsDiagnostics,
     SimulatesFeedback,
@@ -62,9 +64,11 @@ __all__ = [
     "HasKernelCoordinates",
     "HasState",
     "HasTargets",
+    "HasTaskParameters",
     "InverseLoss",
     "InverseModel",
     "KnowsTrueReachableSet",
+    "MeasuresStiffness",
     "Plant",
     "PluginContext",
     "Problem",
@@ -269,6 +273,10 @@ class ExplorationContext(Protocol):
         bounding_box: the box ``X~`` spans; limits: the admissible commands ``U``.
         plant: the plant, for optional capabilities (:class:`KnowsTrueReachableSet` for oracles).
         device: the torch device of the models.
+        n_parameters: ``k``, the task-parameter coordinates at the end of every row of ``grid``,
+            ``data_x``, ``past_targets`` and ``bounding_box`` (an inverse with
+            :class:`HasTaskParameters`, thesis 5.6: rows are ``(x, p)``, the box is the bounding box
+            times the parameter box); 0 for a plain inverse. ``estimate`` takes such rows too.
     """
 
     grid: np.ndarray
@@ -288,6 +296,7 @@ class ExplorationContext(Protocol):
     limits: Box
     plant: Plant | None
     device: str
+    n_parameters: int
 
     def estimate(self, points: np.ndarray) -> ErrorEstimate:
         """``eps_beta`` and its parts at ``points`` ``(N, d)`` (5.71)."""

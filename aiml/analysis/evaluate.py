@@ -68,10 +68,24 @@ def load_targets(spec: str | None, plant: Any, d: int) -> tuple[str, np.ndarray]
 
 
 def reach(
-    plant: Any, inverse: Any, forward: Any, targets: np.ndarray, beta: np.ndarray, device: str = "cpu"
+    plant: Any,
+    inverse: Any,
+    forward: Any,
+    targets: np.ndarray,
+    beta: np.ndarray,
+    device: str = "cpu",
+    parameters: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """Apply ``pi(targets)`` to the plant; per-target arrays of the evaluation."""
-    est = error_estimate(targets, inverse, forward, beta, device)
+    """Apply ``pi(targets)`` to the plant; per-target arrays of the evaluation.
+
+    ``parameters``: task parameters ``p`` ``(k,)`` of an inverse with task parameters (thesis 5.6):
+    the commands are ``pi(x_k, p)``, and the result holds ``parameters`` ``(K, k)``.
+    """
+    rows = targets
+    if parameters is not None:
+        p = np.tile(np.asarray(parameters, dtype=np.float64).reshape(1, -1), (len(targets), 1))
+        rows = np.concatenate([targets, p], axis=1)
+    est = error_estimate(rows, inverse, forward, beta, device)
     outcomes = plant.apply_batch(est.u)
     reached = np.stack([np.asarray(o.x, dtype=np.float64) for o in outcomes])
     error = np.linalg.norm(reached - targets, axis=1)
@@ -83,13 +97,39 @@ def reach(
         "estimate": est.eps,
         "bound_holds": error <= est.eps,
         "settled": np.array([bool(o.settled) for o in outcomes]),
+        **({} if parameters is None else {"parameters": rows[:, targets.shape[1] :]}),
     }
+
+
+def task_parameters(inverse: Any, value: float | None) -> np.ndarray | None:
+    """The ``p`` ``(k,)`` an evaluation uses: ``value`` in every parameter dimension (default: the box's low corner).
+
+    ``None`` for a plain inverse; a ``value`` given to one, or outside the parameter box, is a :class:`UsageError`.
+    """
+    from aiml.protocols import HasTaskParameters
+
+    if not isinstance(inverse, HasTaskParameters):
+        if value is not None:
+            raise UsageError(
+                f"--cocontraction: the run's inverse model ({type(inverse).__name__}) has no task parameter; "
+                "use an inverse with one (e.g. mlp-cocontraction)"
+            )
+        return None
+    box = inverse.parameter_box
+    if value is None:
+        return box.low_array.copy()
+    p = np.full(box.dim, float(value))
+    if not bool(box.contains(p)[0]):
+        raise UsageError(f"--cocontraction {value}: outside the inverse's parameter range [{box.low}, {box.high}]")
+    return p
 
 
 def summarise(result: dict[str, np.ndarray]) -> dict[str, Any]:
     """The statistics ``aiml evaluate --json`` prints (plant units)."""
     error, estimate = result["error"], result["estimate"]
+    extra = {"parameters": [float(v) for v in result["parameters"][0]]} if "parameters" in result else {}
     return {
+        **extra,
         "n_targets": len(error),
         "mean_error": float(np.mean(error)),
         "std_error": float(np.std(error)),

@@ -28,6 +28,13 @@ def evaluate(
         list[str] | None,
         typer.Option("--set", help="change a connection option of the plant: plant.KEY=VALUE (e.g. plant.port)"),
     ] = None,
+    cocontraction: Annotated[
+        float | None,
+        typer.Option(
+            help="co-contraction level p of an inverse with a task parameter (mlp-cocontraction, thesis 5.6): "
+            "commands pi(x, p) + p; default its lowest level, 0; stored as <targets>-p<P>@<n>"
+        ),
+    ] = None,
 ) -> None:
     """Reach targets with the learned inverse on the real plant; store and print the errors."""
     from aiml.analysis.evaluate import load_targets
@@ -41,7 +48,7 @@ def evaluate(
             raise UsageError(f"{str(path)!r} has no checkpoint yet: nothing learned to evaluate")
         spec = targets if targets is not None else session.resolved.config.run.eval_targets
         name, target_array = load_targets(spec, session.plugins.plant, session.plugins.problem.d)
-        summary = evaluate_and_store(session, name, target_array, during_run=False)
+        summary = evaluate_and_store(session, name, target_array, during_run=False, cocontraction=cocontraction)
     finally:
         session.close()
     if as_json:
@@ -52,7 +59,8 @@ def evaluate(
     scale, unit = error_scale(summary["units"])
     from rich.table import Table
 
-    table = Table(title=f"{name}: {summary['n_targets']} targets, {summary['n_points']} points")
+    at_p = f", p = {rounded(summary['parameters'], 3)}" if "parameters" in summary else ""
+    table = Table(title=f"{name}: {summary['n_targets']} targets, {summary['n_points']} points{at_p}")
     table.add_column("statistic")
     table.add_column(f"value ({unit})", justify="right")
     for key in ("mean_error", "std_error", "median_error", "max_error", "mean_estimate"):
@@ -254,7 +262,7 @@ def _summarize_sweep(
 
 @app.command()
 def experiment(
-    name: Annotated[str, typer.Argument(help="out-of-center, attractor, reachable-forward or hybrid")],
+    name: Annotated[str, typer.Argument(help="out-of-center, attractor, reachable-forward, hybrid or cocontraction")],
     run_file: Annotated[Path | None, typer.Argument(help="run file (default: the newest under runs/)")] = None,
     out: Annotated[Path | None, typer.Option(help="figure folder (default: <run file without .h5>-<name>)")] = None,
     at: Annotated[
@@ -273,10 +281,17 @@ def experiment(
     kp: Annotated[float, typer.Option(help="hybrid: feedback gain K_p on l / l_opt (-; thesis 0.1)")] = 0.1,
     kd: Annotated[float, typer.Option(help="hybrid: feedback gain K_d on dl/dt (s/m; thesis 0.05)")] = 0.05,
     targets: Annotated[
-        str | None, typer.Option(help="hybrid: reaching targets, a set name or a (K, d) file (default: the run's)")
+        str | None,
+        typer.Option(
+            help="a set name or a (K, d) file: hybrid: reaching targets (default: the run's); "
+            "cocontraction: postures (default: spread over the reached data)"
+        ),
     ] = None,
     max_targets: Annotated[
-        int | None, typer.Option(min=1, help="hybrid: reach at most this many targets, evenly spread (count)")
+        int | None,
+        typer.Option(
+            min=1, help="hybrid: reach at most this many targets; cocontraction: postures (default 4) (count)"
+        ),
     ] = None,
     pulse_force: Annotated[
         float, typer.Option(min=0.0, help="hybrid: magnitude of the disturbance pulse at the hand (N)")
@@ -285,6 +300,10 @@ def experiment(
     recovery_tol: Annotated[
         float, typer.Option(min=0.0, help="hybrid: recovery/arrival tolerance around the end point (plant units)")
     ] = 1e-3,
+    levels: Annotated[
+        str | None,
+        typer.Option(help="cocontraction: the co-contraction levels p, comma-separated (default: 5 over [0, p_max])"),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
 ) -> None:
     """The motor-control experiments of thesis chapter 6; results go into the run file, figures into --out."""
@@ -325,6 +344,7 @@ def experiment(
             pulse_force=pulse_force,
             pulse_duration=pulse_duration,
             recovery_tol=recovery_tol,
+            levels=floats(levels, "--levels"),
             log=lambda message: progress.update(task, description=message),
             progress=lambda fraction: progress.update(task, completed=fraction),
         )

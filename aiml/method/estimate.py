@@ -37,6 +37,11 @@ def as_tensor(points: FloatArray | torch.Tensor, device: str | torch.device = "c
     return torch.as_tensor(points, dtype=torch.float64, device=device)
 
 
+def outcome_part(points: torch.Tensor, phi: torch.Tensor) -> torch.Tensor:
+    """The ``x`` columns of target rows ``(x, p)`` (the first ``d = phi.shape[-1]``); all of them when ``k = 0``."""
+    return points if points.shape[-1] == phi.shape[-1] else points[..., : phi.shape[-1]]
+
+
 def beta_vector(beta: float | Sequence[float] | np.ndarray, d: int) -> np.ndarray:
     """``beta`` as one value per output ``(d,)``; a scalar applies to every output."""
     values = np.atleast_1d(np.asarray(beta, dtype=np.float64))
@@ -115,16 +120,18 @@ def error_estimate(
     """``eps_beta`` (5.71) at the rows of ``x`` ``(N, d)``, in chunks of :data:`CHUNK`.
 
     ``beta``: a ``beta`` (scalar or ``(d,)``) or an :class:`ErrorBound` (``beta`` and a floor).
+    Rows ``(x, p)`` of a parameter-dependent inverse (thesis 5.6) are compared on ``x`` alone: the
+    parameter part of ``(phi(pi(x, p)), p) - (x, p)`` is 0 ((5.94)-(5.96)).
     """
     x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-    bound = ErrorBound.of(beta, x.shape[1])
     us, residuals, bounds = [], [], []
     for start in range(0, len(x), CHUNK):
         xt = as_tensor(x[start : start + CHUNK], device)
         u = inverse.predict(xt)
         phi, s = forward.predict_with_error_scale(u)
+        bound = ErrorBound.of(beta, phi.shape[1])
         us.append(u.cpu().numpy())
-        residuals.append(torch.linalg.vector_norm(phi - xt, dim=-1).cpu().numpy())
+        residuals.append(torch.linalg.vector_norm(phi - outcome_part(xt, phi), dim=-1).cpu().numpy())
         bounds.append(bound.norm(s).cpu().numpy())
     if not us:
         empty = np.zeros(0)
@@ -139,7 +146,8 @@ def residual(x: FloatArray, inverse: InverseModel, forward: ForwardModel, device
     out = []
     for start in range(0, len(x), CHUNK):
         xt = as_tensor(x[start : start + CHUNK], device)
-        out.append(torch.linalg.vector_norm(forward.predict(inverse.predict(xt)) - xt, dim=-1).cpu().numpy())
+        phi = forward.predict(inverse.predict(xt))
+        out.append(torch.linalg.vector_norm(phi - outcome_part(xt, phi), dim=-1).cpu().numpy())
     return np.concatenate(out) if out else np.zeros(0)
 
 
@@ -208,6 +216,7 @@ class GridExplorationContext:
             propose commands (:class:`aiml.protocols.CommandProposal`).
         unsettled_u: the commands ``(k, m)`` whose outcome did not settle (kept out of the data
             by ``method.skip_unsettled``), oldest first: where not to propose commands again.
+        n_parameters: task-parameter coordinates at the end of each row (thesis 5.6); 0: rows are ``x``.
     """
 
     grid: np.ndarray
@@ -228,13 +237,14 @@ class GridExplorationContext:
     device: str = "cpu"
     unsettled_u: np.ndarray | None = None
     floor: np.ndarray | None = None
+    n_parameters: int = 0
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ pieces
     @property
     def bound(self) -> ErrorBound:
         """``beta`` and ``floor`` as the :class:`ErrorBound` of the estimate."""
-        return ErrorBound.of(self.beta, self.grid.shape[1], self.floor)
+        return ErrorBound.of(self.beta, self.grid.shape[1] - self.n_parameters, self.floor)
 
     def estimate(self, points: np.ndarray) -> ErrorEstimate:
         return error_estimate(points, self.inverse, self.forward, self.bound, self.device)
@@ -281,7 +291,8 @@ class GridExplorationContext:
 
             if not isinstance(self.plant, KnowsTrueReachableSet):
                 raise TypeError("the plant does not know its true reachable set")
-            self._cache["true_reachable"] = np.asarray(self.plant.true_reachable(self.grid), dtype=bool)
+            x = self.grid[:, : self.grid.shape[1] - self.n_parameters]  # the plant knows x, not p
+            self._cache["true_reachable"] = np.asarray(self.plant.true_reachable(x), dtype=bool)
         mask: np.ndarray = self._cache["true_reachable"]
         return mask
 

@@ -31,9 +31,17 @@ from aiml.method.estimate import (
     reachable_mask,
 )
 from aiml.method.objective import InverseObjective, training_points
-from aiml.protocols import CalibratesBound, CalibratesBoundFloor, CommandProposal, EstimatesReachableSet, HasState
+from aiml.method.target_space import ScaledParameterInverse, TargetSpace, parameter_scale, target_box
+from aiml.protocols import (
+    CalibratesBound,
+    CalibratesBoundFloor,
+    CommandProposal,
+    EstimatesReachableSet,
+    HasState,
+    HasTaskParameters,
+)
 from aiml.store.schema import Phase
-from aiml.types import Outcome
+from aiml.types import Box, Outcome
 
 if TYPE_CHECKING:  # the learner's inputs: importing aiml.method imports nothing of aiml.running
     from aiml.running.assemble import Plugins
@@ -60,13 +68,18 @@ def antagonistic_noise(
 
 @dataclass
 class Proposal:
-    """The next experiment: command ``u`` ``(m,)`` for target ``x*`` ``(d,)`` (NaN for ``u0``)."""
+    """The next experiment: command ``u`` ``(m,)`` for target ``x*`` ``(d,)`` (NaN for ``u0``).
+
+    ``parameters``: the task parameters ``p*`` ``(k,)`` the command was chosen for (an inverse with
+    :class:`HasTaskParameters`, thesis 5.6), stored with the row; ``None`` for a plain inverse.
+    """
 
     u: np.ndarray
     target: np.ndarray
     phase: int
     target_estimate: float
     seconds: float
+    parameters: np.ndarray | None = None
 
 
 @dataclass
@@ -94,16 +107,47 @@ class ActiveLearner:
         self.floor = np.zeros(self.d)  # the bound's jitter floor (x units), with beta when calibrated
         self.floor_explore = np.zeros(self.d)
         self.refresh_beta()
-        self.integral_grid = problem.bounding_box.grid(method.integral_grid)
-        self.explore_grid = problem.bounding_box.grid(method.explore_grid)
+        inverse = plugins.inverse
+        self.parameter_box: Box | None = inverse.parameter_box if isinstance(inverse, HasTaskParameters) else None
+        self.k = 0 if self.parameter_box is None else self.parameter_box.dim
+        self.target_box = target_box(problem.bounding_box, self.parameter_box)
+        self.integral_grid = self.target_box.grid(self._grid_counts(method.integral_grid))
+        self.explore_grid = self.target_box.grid(self._grid_counts(method.explore_grid))
+        self.space: TargetSpace | None = None  # the explorers' view of (x, p) rows (k > 0)
+        if self.parameter_box is not None:
+            scale = parameter_scale(
+                method.parameter_scale, self.parameter_box, method.parameter_levels, method.trust_radius
+            )
+            self.space = TargetSpace(self.d, problem.bounding_box, self.parameter_box, scale)
+            self.explore_grid = self.space.to_explorer(self.explore_grid)
         self.explorer_rng = plugins.streams["explorer"][0]
         self.noise_rng = plugins.streams["noise"][0]
         self.data_u: list[np.ndarray] = []
         self.data_x: list[np.ndarray] = []
-        self.targets: list[np.ndarray] = []
+        self.data_p: list[np.ndarray] = []  # the task parameters of each data row (k = 0: empty rows)
+        self.targets: list[np.ndarray] = []  # x* (d,)
+        self.target_p: list[np.ndarray] = []  # p* (k,) of each target (k = 0: empty)
         self.n_rows = 0  # rows told so far (including unsettled ones kept out of the data)
         self.unsettled_u: list[np.ndarray] = []  # commands whose outcome did not settle
         self.last_reachable = np.zeros(len(self.integral_grid), dtype=bool)
+
+    def _grid_counts(self, per_x: int) -> int | tuple[int, ...]:
+        """Points per dimension of a grid over the target space: ``per_x`` for x, ``parameter_levels`` for p."""
+        if self.k == 0:
+            return per_x
+        return (per_x,) * self.d + (self.method.parameter_levels,) * self.k
+
+    @property
+    def default_parameters(self) -> np.ndarray:
+        """``p`` of rows chosen without one (``u0``, a command proposal without ``p``): the box's low corner."""
+        return np.zeros(0) if self.parameter_box is None else self.parameter_box.low_array
+
+    def data_rows(self) -> np.ndarray:
+        """``D_X`` in the target space: ``(x_i, p_i)`` rows ``(n, d + k)`` (``x_i`` alone when ``k = 0``)."""
+        data_x = np.asarray(self.data_x).reshape(-1, self.d)
+        if self.k == 0:
+            return data_x
+        return np.concatenate([data_x, np.asarray(self.data_p).reshape(-1, self.k)], axis=1)
 
     # ------------------------------------------------------------------ beta
     def _auto(self, value: Any) -> bool:
@@ -174,11 +218,21 @@ class ActiveLearner:
 
     # ------------------------------------------------------------------ ask
     def exploration_context(self) -> GridExplorationContext:
+        """The explorer's view (5.4); with task parameters rows ``(x, p * parameter_scale)`` (:mod:`.target_space`)."""
+        data, targets = self.data_rows(), np.asarray(self.targets).reshape(-1, self.d)
+        if self.k:  # (x*, p*) rows
+            targets = np.concatenate([targets, np.asarray(self.target_p).reshape(-1, self.k)], axis=1)
+        inverse: Any = self.plugins.inverse
+        box = self.target_box
+        if self.space is not None:
+            data, targets = self.space.to_explorer(data), self.space.to_explorer(targets)
+            inverse = ScaledParameterInverse(inverse, self.d, self.space.factor[self.d :])
+            box = self.space.explorer_box
         return GridExplorationContext(
             grid=self.explore_grid,
-            data_x=np.asarray(self.data_x).reshape(-1, self.d),
-            past_targets=np.asarray(self.targets).reshape(-1, self.d),
-            inverse=self.plugins.inverse,
+            data_x=data,
+            past_targets=targets,
+            inverse=inverse,
             forward=self.plugins.forward,
             beta=self.beta_explore,
             floor=self.floor_explore,
@@ -187,12 +241,13 @@ class ActiveLearner:
             target_separation=self.method.target_separation,
             target_memory=self.method.target_memory,
             rng=self.explorer_rng,
-            bounding_box=self.plugins.problem.bounding_box,
+            bounding_box=box,
             plant=self.plugins.plant,
             device=self.device,
             data_u=np.asarray(self.data_u).reshape(-1, self.m),
             limits=self.plugins.problem.limits,
             unsettled_u=np.asarray(self.unsettled_u).reshape(-1, self.m),
+            n_parameters=self.k,
         )
 
     def propose(self) -> Proposal:
@@ -201,12 +256,17 @@ class ActiveLearner:
         plant = self.plugins.plant
         if self.n_rows == 0:
             u = np.asarray(plant.u0, dtype=np.float64).copy()
-            return Proposal(u, np.full(self.d, np.nan), PHASE_U0, float("nan"), time.perf_counter() - start)
+            return Proposal(
+                u, np.full(self.d, np.nan), PHASE_U0, float("nan"), time.perf_counter() - start, self._parameters()
+            )
         proposed = self.plugins.explorer.propose(self.exploration_context())
         if isinstance(proposed, CommandProposal):
             return self._command_proposal(proposed, start)
-        target = np.asarray(proposed, dtype=np.float64).reshape(self.d)
-        est = error_estimate(target[None], self.plugins.inverse, self.plugins.forward, self.bound, self.device)
+        row = np.asarray(proposed, dtype=np.float64).reshape(self.d + self.k)  # (x*, p*) (5.97)
+        if self.space is not None:
+            row = self.space.from_explorer(row)
+        target = row[: self.d]
+        est = error_estimate(row[None], self.plugins.inverse, self.plugins.forward, self.bound, self.device)
         u = est.u[0]
         phase = PHASE_EXPLORE
         if self.n_rows < self.method.n_noisy:
@@ -220,25 +280,47 @@ class ActiveLearner:
             limits = self.plugins.problem.limits
             u = np.clip(u + noise, limits.low_array, limits.high_array)
             phase = PHASE_BOOTSTRAP
-        return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start)
+        return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start, self._parameters(row))
+
+    def _parameters(self, row: np.ndarray | None = None) -> np.ndarray | None:
+        """``p`` of a proposal: the last ``k`` entries of a target-space ``row``, else the default; None if k = 0."""
+        if self.k == 0:
+            return None
+        if row is not None and row.size == self.d + self.k:
+            return row[self.d :].copy()
+        return self.default_parameters.copy()
 
     def _command_proposal(self, proposed: CommandProposal, start: float) -> Proposal:
         """A command chosen by the explorer: clipped to the limits; its estimate is the bound ``||beta s(u) + f||``."""
         limits = self.plugins.problem.limits
         u = np.clip(np.asarray(proposed.u, dtype=np.float64).reshape(self.m), limits.low_array, limits.high_array)
-        target = np.asarray(proposed.predicted_x, dtype=np.float64).reshape(self.d)
+        predicted = np.asarray(proposed.predicted_x, dtype=np.float64).reshape(-1)
+        if self.space is not None:
+            predicted = self.space.from_explorer(predicted)
+        target = predicted[: self.d].reshape(self.d)
         with torch.no_grad():
             s = self.plugins.forward.error_scale(as_tensor(u[None], self.device))
         bound = float(self.bound.norm(s)[0])
-        return Proposal(u, target, PHASE_COMMAND, bound, time.perf_counter() - start)
+        parameters = self._parameters(predicted)
+        return Proposal(u, target, PHASE_COMMAND, bound, time.perf_counter() - start, parameters)
 
     # ------------------------------------------------------------------ tell
-    def tell(self, u: np.ndarray, target: np.ndarray, outcome: Outcome) -> Update:
-        """Add one outcome, refit, re-estimate ``X~_c`` and retrain ``pi`` (one iteration of 5.5)."""
+    def tell(self, u: np.ndarray, target: np.ndarray, outcome: Outcome, parameters: np.ndarray | None = None) -> Update:
+        """Add one outcome, refit, re-estimate ``X~_c`` and retrain ``pi`` (one iteration of 5.5).
+
+        ``parameters``: the row's task parameters ``p`` ``(k,)`` (an inverse with task parameters;
+        default: the parameter box's low corner); ignored for a plain inverse.
+        """
         start = time.perf_counter()
         self.n_rows += 1
+        p = self.default_parameters if parameters is None else np.asarray(parameters, dtype=np.float64).reshape(-1)
+        if self.k and p.size != self.k:
+            raise ValueError(f"expected {self.k} task parameters, got {p.size}")
         if not np.any(np.isnan(target)):
-            self.targets.append(np.asarray(target, dtype=np.float64))
+            target = np.asarray(target, dtype=np.float64)
+            self.targets.append(target)
+            if self.k:
+                self.target_p.append(p.copy())
         if not outcome.settled:
             self.unsettled_u.append(np.asarray(u, dtype=np.float64))
         keep = bool(outcome.settled) or not self.method.skip_unsettled
@@ -247,26 +329,51 @@ class ActiveLearner:
             self.plugins.forward.add(np.asarray(u, dtype=np.float64), x)
             self.data_u.append(np.asarray(u, dtype=np.float64))
             self.data_x.append(x)
+            if self.k:
+                self.data_p.append(p.copy())
             self.refresh_beta()
         loss = float("nan")
         if self.data_x:
             reachable = self.estimate_reachable(self.integral_grid)
             self.last_reachable = reachable
             points = training_points(
-                self.integral_grid, self.training_mask(reachable), np.asarray(self.data_x), self.method.use_integral
+                self.integral_grid, self.training_mask(reachable), self.data_rows(), self.method.use_integral
             )
+            if self.k:
+                points = self.parameter_training_points(self.training_mask(reachable))
+            inverse = self.plugins.inverse
+            ground = inverse.ground_command if self.k and isinstance(inverse, HasTaskParameters) else None
             objective = InverseObjective(
-                self.plugins.forward, self.bound, self.method.eta, self.d, self.method.use_bound, self.device
+                self.plugins.forward, self.bound, self.method.eta, self.d, self.method.use_bound, self.device, ground
             )
             loss = self.plugins.inverse.train(objective, as_tensor(points, self.device), self.method.epochs)
         return Update(len(self.data_x), int(self.last_reachable.sum()), loss, time.perf_counter() - start)
+
+    def parameter_training_points(self, mask: np.ndarray) -> np.ndarray:
+        """The training set of a parameter-dependent inverse: ``(X~_c ∪ D_X) x P~`` and the data ``(x_i, p_i)``.
+
+        (5.101) integrates over all of ``P``: every ``x`` that is reachable at some level of ``p`` (the
+        union of ``mask`` over the levels) is trained at every level, and so is every datum's ``x``.
+        Without this the inverse would be trained only where ``X~_c`` already holds ``(x, p)``, that is
+        at the ``p`` of the first data, and the explorers would never find ``p`` levels it reaches.
+        """
+        levels = self.integral_grid[: self.method.parameter_levels**self.k, self.d :]
+        n_levels = len(levels)
+        per_x = mask.reshape(-1, n_levels).any(axis=1)  # C order: the parameters vary fastest
+        grid_x = self.integral_grid[::n_levels, : self.d]
+        data_rows = self.data_rows()
+        base = grid_x[per_x] if self.method.use_integral else grid_x[:0]
+        xs = np.concatenate([base, data_rows[:, : self.d]], axis=0)
+        product = np.concatenate([np.repeat(xs, n_levels, axis=0), np.tile(levels, (len(xs), 1))], axis=1)
+        return np.concatenate([product, data_rows], axis=0)
 
     def training_mask(self, reachable: np.ndarray) -> np.ndarray:
         """The integral-grid points (5.81) runs over: ``reachable`` (``X~_c``), or with ``method.training_set =
         "explorer"`` the explorer's own estimate (5.107, e.g. the GP classifier's ``X_g``)."""
         explorer = self.plugins.explorer
         if self.method.training_set == "explorer" and isinstance(explorer, EstimatesReachableSet):
-            mask = explorer.reachable_set(self.exploration_context(), self.integral_grid)
+            points = self.integral_grid if self.space is None else self.space.to_explorer(self.integral_grid)
+            mask = explorer.reachable_set(self.exploration_context(), points)
             return np.asarray(mask, dtype=bool).reshape(len(self.integral_grid))
         return reachable
 
@@ -309,9 +416,20 @@ class ActiveLearner:
         in_data = rows["in_data"][:n]
         self.data_u = list(rows["u"][:n][in_data])
         self.data_x = list(rows["x"][:n][in_data])
+        if self.k:
+            stored = rows.get("parameters")
+            params = (
+                np.tile(self.default_parameters, (n, 1))
+                if stored is None
+                else np.asarray(stored[:n]).reshape(n, self.k)
+            )
+            self.data_p = list(params[in_data])
         self.unsettled_u = list(rows["u"][:n][~np.asarray(rows["settled"][:n], dtype=bool)])
         targets = rows["target"][:n]
-        self.targets = [t for t in targets if not np.any(np.isnan(t))]
+        has_target = ~np.any(np.isnan(targets), axis=1)
+        self.targets = list(targets[has_target])
+        if self.k:
+            self.target_p = list(params[has_target])
         self.n_rows = n
         self.last_reachable = np.zeros(len(self.integral_grid), dtype=bool)
         self.last_reachable[np.asarray(extra.get("last_reachable", []), dtype=int)] = True

@@ -12,9 +12,16 @@ it where the forward model is certain (an upper bound of the true reaching error
 5.21), the third picks low commands among the infinitely many inverses (Ex. 5.23).
 Ablations: ``use_bound=False`` drops the second term (thesis 6.8.1), and the "no integral"
 ablation (6.8.2) is a choice of training points (:func:`training_points`).
+
+A parameter-dependent inverse (thesis 5.6, :class:`aiml.capabilities.HasTaskParameters`) is trained on
+rows ``(x, p)``: the first two terms compare ``phi(u)`` with ``x``, and the third becomes
+``eta ||u - g(p)||^2`` with ``g`` the inverse's ``ground_command`` ((5.93), (5.100); co-contraction:
+``eta ||u - p||^2``, (5.101)). With ``g(0) = 0`` the objective at ``p = 0`` is (5.81) exactly.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -34,11 +41,15 @@ class InverseObjective:
         d: int,
         use_bound: bool = True,
         device: str = "cpu",
+        ground: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> None:
+        """``ground``: the inverse's ``ground_command(p)`` (5.100) for rows ``(x, p)``; ``None``: rows are ``x``."""
         self.forward = forward
+        self.d = d
         self.bound = ErrorBound.of(beta, d)
         self.eta = float(eta)
         self.use_bound = use_bound
+        self.ground = ground
 
     def __call__(self, u: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         if self.use_bound:
@@ -46,8 +57,11 @@ class InverseObjective:
             bound = (self.bound.terms(s) ** 2).sum()
         else:
             phi, bound = self.forward.predict(u), u.new_zeros(())
-        reach = ((phi - x) ** 2).sum()
-        return reach + bound + self.eta * (u**2).sum()
+        if self.ground is None:
+            reach = ((phi - x) ** 2).sum()
+            return reach + bound + self.eta * (u**2).sum()
+        reach = ((phi - x[:, : self.d]) ** 2).sum()  # (5.101): the parameter part of the residual is 0
+        return reach + bound + self.eta * ((u - self.ground(x[:, self.d :])) ** 2).sum()
 
 
 def training_points(

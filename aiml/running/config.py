@@ -116,6 +116,19 @@ class MethodConfig(StrictModel):
     noise_opposite: float = Field(1 / 30, ge=0, le=1, description="sigma_2: noise opposite within a pair (u units)")
     integral_grid: int = Field(30, ge=2, le=2000, description="points per x dimension of the training grid (5.80)")
     explore_grid: int = Field(100, ge=2, le=5000, description="points per x dimension of the exploration grid")
+    parameter_levels: int = Field(
+        5,
+        ge=2,
+        le=200,
+        description="points per task-parameter dimension of both grids, for an inverse with task parameters "
+        "(thesis 5.6, e.g. mlp-cocontraction's p): the grids are X~ x P~; unused otherwise",
+    )
+    parameter_scale: Annotated[float, Field(gt=0, allow_inf_nan=False)] | Literal["auto"] = Field(
+        "auto",
+        description="x units per unit of a task parameter in the explorers' distances (fill distance 5.97, d_X, "
+        "d_T) over (x, p); 'auto' = half the trust_radius per step between parameter_levels (grid points at "
+        "the next p level near a datum lie in its trust region); unused without task parameters",
+    )
     bounding_box: BoxConfig | None = Field(None, description="override of the plant's bounding box (x units)")
     trust_radius: FiniteFloat = Field(0.1, gt=0, description="d_X: trust region around the data (5.83b), x units")
     target_separation: FiniteFloat = Field(

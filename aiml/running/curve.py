@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from aiml.analysis.evaluate import load_targets, reach, summarise
+from aiml.analysis.evaluate import load_targets, reach, summarise, task_parameters
 from aiml.running.loop import PointReport
 
 #: The per-point statistics of a learning curve, in the order ``read_curve`` returns them.
@@ -31,12 +31,23 @@ CURVE_FIELDS = (
 
 
 def evaluate_session(
-    session: Any, target_name: str, targets: np.ndarray, during_run: bool
+    session: Any, target_name: str, targets: np.ndarray, during_run: bool, cocontraction: float | None = None
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Reach ``targets`` ``(K, d)`` with the session's current inverse: per-target arrays and the record's attrs."""
+    """Reach ``targets`` ``(K, d)`` with the session's current inverse: per-target arrays and the record's attrs.
+
+    ``cocontraction``: the task parameter ``p`` of an inverse with one (thesis 5.6; default its low end, 0);
+    the summary then records ``parameters``.
+    """
     learner, plugins = session.learner, session.plugins
+    parameters = task_parameters(plugins.inverse, cocontraction)
     result = reach(
-        plugins.plant, plugins.inverse, plugins.forward, targets, learner.bound, session.resolved.config.run.device
+        plugins.plant,
+        plugins.inverse,
+        plugins.forward,
+        targets,
+        learner.bound,
+        session.resolved.config.run.device,
+        parameters,
     )
     summary = summarise(result)
     summary.update(
@@ -58,10 +69,15 @@ def evaluate_session(
     return result, {"summary": summary, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
 
-def evaluate_and_store(session: Any, target_name: str, targets: np.ndarray, during_run: bool) -> dict[str, Any]:
-    """:func:`evaluate_session`, stored as ``evaluations/<target_name>@<n>`` in the session's (writable) file."""
-    result, attrs = evaluate_session(session, target_name, targets, during_run)
-    session.store.write_evaluation(f"{target_name}@{session.learner.n_rows}", result, attrs)
+def evaluate_and_store(
+    session: Any, target_name: str, targets: np.ndarray, during_run: bool, cocontraction: float | None = None
+) -> dict[str, Any]:
+    """:func:`evaluate_session`, stored as ``evaluations/<target_name>@<n>`` in the session's (writable) file
+    (``<target_name>-p<p>@<n>`` for a ``cocontraction`` p other than the default, so the learning curve
+    of ``target_name`` stays the one at the default p)."""
+    result, attrs = evaluate_session(session, target_name, targets, during_run, cocontraction)
+    label = target_name if cocontraction is None else f"{target_name}-p{cocontraction:g}"
+    session.store.write_evaluation(f"{label}@{session.learner.n_rows}", result, attrs)
     summary: dict[str, Any] = attrs["summary"]
     return summary
 

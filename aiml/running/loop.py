@@ -85,6 +85,8 @@ class ReplayingPlant:
                 f"{np.max(np.abs(stored_u - proposal.u)):.3g}; using the stored row"
             )
         proposal.u, proposal.target = stored_u.copy(), self._rows["target"][row].copy()
+        if proposal.parameters is not None and "parameters" in self._rows:
+            proposal.parameters = self._rows["parameters"][row].copy()
         if self._stateful:
             self._apply(proposal.u)
         outcome = Outcome(
@@ -118,6 +120,7 @@ class CommitToRunFile:
         keep = bool(outcome.settled) or not self.learner.method.skip_unsettled
         self.store.append_sample(
             extras=outcome.extras,
+            parameters=proposal.parameters,
             sample={
                 "u": proposal.u,
                 "x": outcome.x,
@@ -170,7 +173,7 @@ def run_loop(
         proposal = learner.propose()
         outcome, replayed = plant.apply(learner.n_rows, proposal)
         commit.commit_row(proposal, outcome, replayed)
-        update = learner.tell(proposal.u, proposal.target, outcome)
+        update = learner.tell(proposal.u, proposal.target, outcome, proposal.parameters)
         report = PointReport(learner.n_rows, budget, proposal, outcome, update, replayed)
         for callback in (commit, *callbacks):
             callback.on_point(report)

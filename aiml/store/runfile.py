@@ -28,7 +28,14 @@ from aiml.store import filesystem
 from aiml.store.checkpoints import CHECKPOINTS, TMP_PREFIX, CheckpointStore
 from aiml.store.filesystem import fsync_path
 from aiml.store.results import ResultGroups
-from aiml.store.schema import MAX_EXTRA_SIZE, METRIC_COLUMNS, SAMPLE_COLUMNS, SCHEMA_NAME, SCHEMA_VERSION
+from aiml.store.schema import (
+    MAX_EXTRA_SIZE,
+    METRIC_COLUMNS,
+    PARAMETERS,
+    SAMPLE_COLUMNS,
+    SCHEMA_NAME,
+    SCHEMA_VERSION,
+)
 
 __all__ = ["CHECKPOINTS", "CHECKPOINT_RESERVE_FACTOR", "MIN_FREE_BYTES", "TMP_PREFIX", "RunFile", "fsync_path"]
 
@@ -232,14 +239,23 @@ class RunFile(CheckpointStore, ResultGroups):
     def n_rows(self) -> int:
         return int(self.h5["samples"].attrs["committed"])
 
-    def append_sample(self, sample: Mapping[str, Any], extras: Mapping[str, Any] | None = None) -> None:
+    def append_sample(
+        self,
+        sample: Mapping[str, Any],
+        extras: Mapping[str, Any] | None = None,
+        parameters: np.ndarray | None = None,
+    ) -> None:
         """Append one sample row and commit it (flush, then the row count, then flush).
 
         ``extras``: the plant's :attr:`Outcome.extras`; numeric values of a fixed shape are stored
         in ``/samples/extras/<name>`` (schema version 3), others are skipped.
+        ``parameters``: the row's task parameters ``p`` ``(k,)`` (an inverse with task parameters,
+        thesis 5.6), stored in ``/samples/parameters``; ``None`` (a plain inverse) writes nothing.
         """
         n = self.n_rows
         self._write_extras(n, extras or {})
+        if parameters is not None:
+            self._write_parameters(n, np.asarray(parameters, dtype=np.float64).reshape(-1))
         self._write_row("samples", SAMPLE_COLUMNS, n, sample)
         self.h5["samples"].attrs["committed"] = n + 1
         self.h5.flush()
@@ -283,6 +299,31 @@ class RunFile(CheckpointStore, ResultGroups):
             if ds.shape[0] < n + 1:
                 ds.resize(max(n + 1, 2 * ds.shape[0]), axis=0)
 
+    def _write_parameters(self, n: int, p: np.ndarray) -> None:
+        samples = self.h5["samples"]
+        if PARAMETERS not in samples:
+            samples.create_dataset(
+                PARAMETERS,
+                shape=(n + 1, p.size),
+                maxshape=(None, p.size),
+                dtype="f8",
+                chunks=(256, p.size),
+                fillvalue=np.nan,
+            )
+        ds = samples[PARAMETERS]
+        if ds.shape[1] != p.size:
+            raise RunFileError(f"{str(self.path)!r}: rows hold {ds.shape[1]} task parameters, got {p.size}")
+        if ds.shape[0] < n + 1:
+            ds.resize(max(n + 1, 2 * ds.shape[0]), axis=0)
+        ds[n] = p
+
+    def parameters(self) -> np.ndarray | None:
+        """The task parameters ``p`` of every committed row ``(n_rows, k)``, or ``None`` (a plain inverse's run)."""
+        if PARAMETERS not in self.h5["samples"]:
+            return None
+        values: np.ndarray = self.h5["samples"][PARAMETERS][: self.n_rows]
+        return values
+
     def extras(self) -> dict[str, np.ndarray]:
         """The stored per-row extras ``{name: (n_rows, ...)}`` (empty for files without them)."""
         if "extras" not in self.h5["samples"]:
@@ -310,6 +351,7 @@ class RunFile(CheckpointStore, ResultGroups):
         datasets = [*self.h5["samples"].values(), *self.h5["metrics"].values()]
         if "extras" in self.h5["samples"]:
             datasets += list(self.h5["samples"]["extras"].values())
+        datasets = [ds for ds in datasets if isinstance(ds, h5py.Dataset)]
         for ds in datasets:
             if isinstance(ds, h5py.Dataset) and ds.shape[0] > n:
                 ds.resize(n, axis=0)
@@ -323,8 +365,13 @@ class RunFile(CheckpointStore, ResultGroups):
         self.h5.flush()
 
     def samples(self) -> dict[str, np.ndarray]:
+        """The committed rows by column; with ``"parameters"`` ``(n, k)`` when the run stores task parameters."""
         n = self.n_rows
-        return {name: self.h5["samples"][name][:n] for name in SAMPLE_COLUMNS}
+        rows = {name: self.h5["samples"][name][:n] for name in SAMPLE_COLUMNS}
+        parameters = self.parameters()
+        if parameters is not None:
+            rows["parameters"] = parameters
+        return rows
 
     def metrics(self) -> dict[str, np.ndarray]:
         n = self.n_metrics

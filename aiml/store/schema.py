@@ -11,6 +11,10 @@ Version history:
 - 3: ``/samples/extras/<name>`` (optional): a plant's per-row numeric extras
   (:attr:`aiml.types.Outcome.extras`, e.g. sim-arm's ``l_ce``), NaN (or False/0) for rows that
   did not report them. Older files have no such group and are read as they are.
+  Also optional: ``/samples/parameters`` ``(N, k)``, the task parameters ``p`` of each row of a run
+  whose inverse has task parameters (thesis 5.6); a run of a plain inverse never writes it, so
+  files without it are unchanged (an extension of version 3, not a new version: no reader of an
+  older aiml can open such a run anyway, as it needs the parameter-dependent inverse plugin).
 
 A file whose ``schema_version`` is newer than :data:`SCHEMA_VERSION` is refused with a
 clear message (upgrade aiml); older versions would be migrated by explicit functions in
@@ -46,6 +50,10 @@ METRIC_COLUMNS: dict[str, str] = {
     "target_error": "f8",  # ||x - x*|| reached (x units)
     "learner_s": "f8",  # seconds of forward update + training + exploration
 }
+
+#: ``/samples/<PARAMETERS>`` ``(N, k)`` f8: the task parameters ``p`` of every row (schema 3, optional), written only
+#: by runs of an inverse with task parameters (thesis 5.6); NaN for rows that had none.
+PARAMETERS = "parameters"
 
 #: Largest per-row extra that is stored (elements); longer ones (a trajectory) are not.
 MAX_EXTRA_SIZE = 256

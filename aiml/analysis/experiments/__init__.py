@@ -11,6 +11,9 @@
   ``Lambda`` learned from the run's equilibria; grid reaching, disturbance rejection and
   out-of-center paths with and without the feedback (:mod:`.hybrid`; plants that
   :class:`aiml.protocols.SimulatesFeedback`).
+- ``cocontraction`` (5.6.1): for a few postures and several co-contraction levels ``p``, the command
+  ``pi(x, p) + p`` of a parameter-dependent inverse, the reaching error and the joint stiffness the
+  plant measures (:mod:`.cocontraction`; plants that :class:`aiml.protocols.MeasuresStiffness`).
 
 Each stores its results in the run file (``experiments/<name>``) and draws its figures into
 ``--out``. The reaching experiments need a plant that records trajectories
@@ -38,6 +41,7 @@ class ExperimentResult:
 
 
 def _registry() -> dict[str, Callable[..., ExperimentResult]]:
+    from aiml.analysis.experiments.cocontraction import cocontraction
     from aiml.analysis.experiments.hybrid import hybrid
     from aiml.analysis.experiments.reachable_forward import reachable_forward
     from aiml.analysis.experiments.reaching import attractor, out_of_center
@@ -47,10 +51,11 @@ def _registry() -> dict[str, Callable[..., ExperimentResult]]:
         "attractor": attractor,
         "reachable-forward": reachable_forward,
         "hybrid": hybrid,
+        "cocontraction": cocontraction,
     }
 
 
-NAMES = ("out-of-center", "attractor", "reachable-forward", "hybrid")
+NAMES = ("out-of-center", "attractor", "reachable-forward", "hybrid", "cocontraction")
 
 
 def run_experiment(name: str, path: Path, out: Path, **options: Any) -> ExperimentResult:

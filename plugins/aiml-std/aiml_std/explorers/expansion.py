@@ -117,18 +117,20 @@ class Expansion:
         return trust_region_target(ctx)
 
     # ------------------------------------------------------------------ expansion step
-    def _candidates(self, ctx: ExplorationContext, base: np.ndarray) -> np.ndarray:
-        """Random steps of log-uniform size (shares of each input's width) from the rows of ``base``."""
+    def _candidates(self, ctx: ExplorationContext, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Random steps of log-uniform size (shares of each input's width) from the rows of ``base``,
+        and the index of each candidate's start row."""
         cfg = self.config
         low, high = ctx.limits.low_array, ctx.limits.high_array
         width = high - low
         rng = ctx.rng
         k, m = cfg.candidates, base.shape[1]
-        start = base[rng.integers(0, len(base), k)]
+        origin = rng.integers(0, len(base), k)
+        start = base[origin]
         size = np.exp(rng.uniform(np.log(cfg.step_range[0]), np.log(cfg.step_range[1]), (k, 1)))
         direction = rng.normal(size=(k, m))
         direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-        return np.clip(start + size * direction * width * np.sqrt(m), low, high)
+        return np.clip(start + size * direction * width * np.sqrt(m), low, high), origin
 
     @torch.no_grad()
     def _expansion_step(self, ctx: ExplorationContext) -> CommandProposal | None:
@@ -137,8 +139,11 @@ class Expansion:
         # steps from the inverse's own commands for the reached configurations: the new command stays
         # near the manifold pi(X) the inverse uses, so what it finds extends that manifold
         base = ctx.inverse.predict(as_tensor(ctx.data_x, ctx.device)).cpu().numpy()
-        cand = self._candidates(ctx, base)
+        cand, origin = self._candidates(ctx, base)
         phi, s = ctx.forward.predict_with_error_scale(as_tensor(cand, ctx.device))
+        if ctx.n_parameters:  # target-space rows (phi, p): a step keeps the task parameters of its start row
+            k = ctx.n_parameters
+            phi = torch.cat([phi, as_tensor(ctx.data_x[origin, -k:], ctx.device)], dim=1)
         s_max = s.max(dim=1).values.cpu().numpy()
         inside = s_max <= self.config.uncertainty_limit
         if not inside.any():

@@ -99,9 +99,13 @@ class MLPInverse:
             x = (x - self._x_centre) / self._x_half
         return self.net(x)
 
+    def _command(self, logits: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """The command ``(N, m)`` for output pre-activations ``logits`` at inputs ``x``: inside the limits."""
+        return self._low + self._span * torch.sigmoid(logits)
+
     def predict(self, x: torch.Tensor) -> torch.Tensor:
         """``pi(x)``: ``(N, d)`` -> ``(N, m)``, strictly inside the limits."""
-        return self._low + self._span * torch.sigmoid(self._logits(x))
+        return self._command(self._logits(x), x)
 
     def train(self, loss: InverseLoss, points: torch.Tensor, epochs: int) -> float:
         """``epochs`` full-batch Adam steps on ``loss(pi(points), points)`` plus the logit penalty;
@@ -111,7 +115,7 @@ class MLPInverse:
         for _ in range(epochs):
             self.optimizer.zero_grad(set_to_none=True)
             logits = self._logits(points)
-            objective = loss(self._low + self._span * torch.sigmoid(logits), points)
+            objective = loss(self._command(logits, points), points)
             total = objective
             if weight > 0.0:
                 total = total + weight * (torch.relu(logits.abs() - limit) ** 2).sum()

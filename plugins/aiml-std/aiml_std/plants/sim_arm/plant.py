@@ -199,6 +199,20 @@ class SimArm:
         x = hand_position(q, self.params) if self.config.outcome == "hand" else q
         return Trajectory(t=np.asarray(res.times, dtype=np.float64), x=np.asarray(x, dtype=np.float64), outcome=out)
 
+    def stiffness(self, u: FloatArray) -> FloatArray:
+        """Joint stiffness ``K`` ``(2, 2)`` (N m/rad) at the equilibrium of ``u`` (``MeasuresStiffness``).
+
+        Measured with a small torque perturbation at the equilibrium reached from the rest state
+        (:mod:`.stiffness`); :attr:`state` is not changed. ``PlantError`` if ``u`` does not settle.
+        """
+        from aiml_std.plants.sim_arm.stiffness import perturbed_stiffness
+
+        checked = self._check_commands(u, batch=False)
+        res = simulate_one(checked, self.rest, self.params, self.settings)
+        if not res.settled or not np.all(np.isfinite(res.y)):
+            raise PlantError("sim-arm: the command did not settle, so it has no equilibrium stiffness")
+        return perturbed_stiffness(derive(self.params), res.y, checked)
+
     # ------------------------------------------------------------------ hybrid control (SimulatesFeedback)
 
     #: The extra in which :meth:`apply` reports the lengths the feedback acts on (contractile elements, m).
