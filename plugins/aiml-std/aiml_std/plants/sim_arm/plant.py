@@ -78,9 +78,11 @@ class SimArm:
             "hand", description="what x is: the hand position (m, spec §1) or the joint angles (rad)"
         )
         start: Literal["previous", "rest"] = Field(
-            "previous",
-            description="where apply() starts: the previous equilibrium of this plant (as a real arm) or the "
-            "fixed rest state (the u0 equilibrium); apply_batch always starts from rest",
+            "rest",
+            description="where apply() starts: the fixed rest state (the u0 equilibrium; default, like the robot "
+            "protocol of thesis 6.12, so an outcome is a function of the command, the attractor assumption 3.10) "
+            "or the previous equilibrium of this plant (as a free-moving arm: a few commands then have two "
+            "equilibria, docs/sim-arm.md); apply_batch always starts from rest",
         )
         workers: int | None = Field(
             None, ge=1, le=256, description="processes for apply_batch (count); default os.cpu_count(); 1 = in-process"
