@@ -104,7 +104,8 @@ class MethodConfig(StrictModel):
         ge=0.0,
         le=0.5,
         description="method.beta = 'auto': largest jitter floor f_j of the bound ||beta s + f||, as a share (-) of c; "
-        "chosen with beta from the data (the forward model must calibrate a floor, krr does; else set 0); 0 = beta s alone",
+        "chosen with beta from the data (the forward model must calibrate a floor, krr does; else set 0); "
+        "0 = beta s alone",
     )
     c: FiniteFloat = Field(0.02, gt=0, description="error certainty of the reachable-set estimate X_c (5.80), x units")
     eta: FiniteFloat = Field(1e-5, ge=0, description="weight of the command regulariser l(u) = ||u||^2 in (5.81)")
