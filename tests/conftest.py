@@ -51,6 +51,16 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subpro
     )
 
 
+def assert_clean_failure(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    """The CLI's refusal of bad input: exit 2, one line on stderr naming every needle, no traceback."""
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    assert "Traceback" not in proc.stderr
+
+
 def run_cli_in_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """The CLI's own entry function (``aiml.cli.main.invoke``) in this process: the same funnel and
     exit codes as :func:`run_cli`, without a new interpreter per case (for tables of bad input)."""

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import FAST_SETS, run_cli, run_cli_in_process
+from tests.conftest import assert_clean_failure as _assert_clean_failure
 
 
 @pytest.fixture(scope="module")
@@ -83,15 +84,6 @@ def test_config_validate_prints_the_resolved_config(tmp_path):
     proc = run_cli("config", "validate", str(f), "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["method"]["c"] == 0.01
-
-
-def _assert_clean_failure(proc, *needles):
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    assert "Traceback" not in proc.stderr
 
 
 @pytest.mark.parametrize(

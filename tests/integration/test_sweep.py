@@ -19,6 +19,7 @@ import pytest
 
 from aiml.store.runfile import RunFile
 from tests.conftest import FAST, run_cli_in_process
+from tests.conftest import assert_clean_failure as _assert_clean_failure
 
 BUDGET = 12
 NAMES = [
@@ -59,15 +60,6 @@ def write_spec(folder: Path, extra: str = "") -> Path:
         )
     )
     return spec
-
-
-def _assert_clean_failure(proc, *needles):
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    assert "Traceback" not in proc.stderr
 
 
 def _content(path: Path) -> dict[str, np.ndarray]:

@@ -27,7 +27,7 @@ import scipy.integrate as si
 from aiml_std.plants.sim_arm.dynamics import ACT, DQ, LCE, forces
 from aiml_std.plants.sim_arm.feedback import Feedback, jacobian, rhs
 from aiml_std.plants.sim_arm.params import ArmConstants, ArmParams, derive
-from aiml_std.plants.sim_arm.simulate import IMPLICIT, SimSettings, _atol, polish
+from aiml_std.plants.sim_arm.simulate import IMPLICIT, SettleDetector, SimSettings, _atol, polish
 
 #: Default sampling interval of the recorded motion (s).
 SAMPLE_DT = 0.005
@@ -110,7 +110,7 @@ def hold(
             options["jac"] = lambda t, z, f=force: jacobian(C, z, law, f)
         solver = getattr(si, s.solver)(lambda t, z, f=force: rhs(C, z, law, f), t0, y, t1, **options)
         detect = t0 >= pulse_end
-        t_enter: float | None = None
+        detector = SettleDetector(s)
         t_prev, a_prev = t0, y[ACT].copy()
         while solver.status == "running":
             message = solver.step() or ""
@@ -128,11 +128,7 @@ def hold(
             t_prev, a_prev = t, y[ACT].copy()
             if not detect:
                 continue
-            if not (np.max(np.abs(y[DQ])) < s.dq_tol and np.max(np.abs(da)) < s.da_tol):
-                t_enter = None
-            elif t_enter is None:
-                t_enter = t
-            elif t - t_enter >= s.hold:
+            if detector.still_long_enough(t, y[DQ], da):
                 settled = True
                 break
         if solver.status == "failed" or settled:

@@ -141,6 +141,28 @@ def _atol(settings: SimSettings) -> np.ndarray:
     return np.array([q, q, dq, dq] + [lce] * 6 + [a] * 6)
 
 
+@dataclass
+class SettleDetector:
+    """The equilibrium test of step 2 (module docstring): still for ``hold`` s of simulated time.
+
+    Fed after every solver step; ``t_enter`` is when the arm last became still (``None`` while moving).
+    """
+
+    settings: SimSettings
+    t_enter: float | None = None
+
+    def still_long_enough(self, t: float, dq: np.ndarray, da: np.ndarray) -> bool:
+        """Whether, with joint velocities ``dq`` and activation rates ``da`` at ``t``, the hold is complete."""
+        s = self.settings
+        if not (np.max(np.abs(dq)) < s.dq_tol and np.max(np.abs(da)) < s.da_tol):
+            self.t_enter = None
+        elif self.t_enter is None:
+            self.t_enter = t
+        elif t - self.t_enter >= s.hold:
+            return True
+        return False
+
+
 def polish(C: ArmConstants, y: np.ndarray, u: Command) -> np.ndarray | None:
     """The exact fixed point ``(16,)`` near the settled state ``y``, or ``None`` (see :mod:`.statics`).
 
@@ -180,7 +202,7 @@ def simulate(
     solver = getattr(si, s.solver)(fun, 0.0, y0, s.max_time, **options)
     has_f = s.solver in ("Radau", "RK45", "DOP853", "RK23")  # solvers that keep f(t, y) of the last step
     times, states = ([0.0], [y0.copy()]) if s.record_trajectory else (None, None)
-    t_enter: float | None = None
+    detector = SettleDetector(s)
     settled, n_steps = False, 0
     t_prev, a_prev = 0.0, y0[ACT].copy()
     message = ""
@@ -196,13 +218,10 @@ def simulate(
         # activation rate: exact where the solver has f, else the mean rate over the step (no extra RHS call)
         da = solver.f[ACT] if has_f else (y[ACT] - a_prev) / (t - t_prev)
         t_prev, a_prev = t, y[ACT].copy()
-        if not (np.max(np.abs(y[DQ])) < s.dq_tol and np.max(np.abs(da)) < s.da_tol):
-            t_enter = None
-        elif t_enter is None:
-            t_enter = t
-        elif t - t_enter >= s.hold:
+        if detector.still_long_enough(t, y[DQ], da):
             settled = True
             break
+    t_enter = detector.t_enter
     y_end = np.array(solver.y, dtype=np.float64)
     result = SimResult(
         y=y_end,
