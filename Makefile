@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install quickstart test browser test-slow lint bench example results planar-auto sim-arm-data sim-arm-study sim-arm-results sim-arm-thesis-results clean
+.PHONY: install quickstart test browser test-slow lint bench example results planar-auto extensions sim-arm-data sim-arm-study sim-arm-results sim-arm-thesis-results clean
 
 install: $(STAMP)
 
@@ -55,6 +55,10 @@ results: install
 # planar-arm with the automatic defaults, 3 seeds x 600 points, and with 5 mm outcome noise (issue 8; ~40 min).
 planar-auto: install
 	bash bench/planar_auto.sh
+
+# The thesis's extensions (issue 10): GP classifier vs X_c, hybrid control, co-contraction (~90 min).
+extensions: install
+	bash bench/extensions.sh
 
 # Regenerate sim-arm's shipped true reachable set (about 12 minutes on 2 cores).
 sim-arm-data: install
