@@ -277,6 +277,11 @@ class ExplorationContext(Protocol):
             ``data_x``, ``past_targets`` and ``bounding_box`` (an inverse with
             :class:`HasTaskParameters`, thesis 5.6: rows are ``(x, p)``, the box is the bounding box
             times the parameter box); 0 for a plain inverse. ``estimate`` takes such rows too.
+        pending_x: with batch exploration (``run.batch = q``), the targets ``(q', d)`` this batch has
+            chosen so far, not yet measured (empty for the first of a batch and without batches).
+            They are already the newest rows of ``past_targets`` and :meth:`distance_to_data`
+            counts them as data; an explorer that computes its own fill distance should count them
+            too (:meth:`filled_points`), so that the ``q`` targets of a batch spread out.
     """
 
     grid: np.ndarray
@@ -297,13 +302,18 @@ class ExplorationContext(Protocol):
     plant: Plant | None
     device: str
     n_parameters: int
+    pending_x: np.ndarray | None
 
     def estimate(self, points: np.ndarray) -> ErrorEstimate:
         """``eps_beta`` and its parts at ``points`` ``(N, d)`` (5.71)."""
         ...
 
+    def filled_points(self) -> np.ndarray:
+        """``D_X`` and the batch's ``pending_x`` ``(n + q', d)``: what the fill distance counts as data."""
+        ...
+
     def distance_to_data(self) -> np.ndarray:
-        """``dist(x, D_X)`` for every grid point ``(G,)``."""
+        """``dist(x, D_X ∪ pending_x)`` for every grid point ``(G,)`` (``dist(x, D_X)`` without batches)."""
         ...
 
     def history_allows(self, points: np.ndarray | None = None) -> np.ndarray:

@@ -104,6 +104,10 @@ def explore(
     targets: Annotated[
         str | None, typer.Option(help="targets of --eval-every: grid137 or a (K, d) file (run.eval_targets)")
     ] = None,
+    batch: Annotated[
+        int | None,
+        typer.Option(help="experiments per learner iteration, measured together (run.batch; 1 = the thesis)"),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Learn an inverse model of a plant by active exploration (thesis 5.5)."""
@@ -125,6 +129,7 @@ def explore(
             "run.out": str(out) if out else None,
             "run.eval_every": eval_every,
             "run.eval_targets": targets,
+            "run.batch": batch,
         },
     )
     resolved = resolve(raw)

@@ -198,7 +198,8 @@ class GridExplorationContext:
     """The core's :class:`aiml.protocols.ExplorationContext`: one iteration's view for explorers (thesis 5.4, 5.5.1).
 
     Derived quantities (distances, residuals, masks) are computed on first use and kept for the
-    iteration, so several explorer steps share them.
+    iteration, so several explorer steps share them; those that depend on the models alone
+    (residuals, ``X~_c``, the true set) live in ``model_cache``, which the contexts of one batch share.
 
     Attributes:
         grid: the exploration grid ``X~`` ``(G, d)`` over the bounding box (5.79).
@@ -217,6 +218,9 @@ class GridExplorationContext:
         unsettled_u: the commands ``(k, m)`` whose outcome did not settle (kept out of the data
             by ``method.skip_unsettled``), oldest first: where not to propose commands again.
         n_parameters: task-parameter coordinates at the end of each row (thesis 5.6); 0: rows are ``x``.
+        pending_x: targets ``(q', d)`` chosen earlier in the same batch (``run.batch``), not measured yet:
+            :meth:`distance_to_data` counts them as data (the fill distance of a batch), the trust
+            region does not; they are also the newest rows of ``past_targets``. Empty without batches.
     """
 
     grid: np.ndarray
@@ -238,6 +242,8 @@ class GridExplorationContext:
     unsettled_u: np.ndarray | None = None
     floor: np.ndarray | None = None
     n_parameters: int = 0
+    pending_x: np.ndarray | None = None
+    model_cache: dict[str, Any] = field(default_factory=dict, repr=False)  # what depends on the models only
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ pieces
@@ -249,8 +255,23 @@ class GridExplorationContext:
     def estimate(self, points: np.ndarray) -> ErrorEstimate:
         return error_estimate(points, self.inverse, self.forward, self.bound, self.device)
 
+    def filled_points(self) -> np.ndarray:
+        """``D_X`` and the batch's pending targets ``(n + q', d)``: the points the fill distance counts."""
+        if self.pending_x is None or len(self.pending_x) == 0:
+            return self.data_x
+        return np.concatenate([self.data_x.reshape(-1, self.grid.shape[1]), self.pending_x], axis=0)
+
     def distance_to_data(self) -> np.ndarray:
-        """``dist(x, D_X)`` for every grid point ``(G,)`` (cached)."""
+        """``dist(x, D_X ∪ pending_x)`` for every grid point ``(G,)`` (cached): ``dist(x, D_X)`` outside batches."""
+        if "dist_filled" not in self._cache:
+            self._cache["dist_filled"] = min_distance(self.grid, self.filled_points())
+        dist: np.ndarray = self._cache["dist_filled"]
+        return dist
+
+    def distance_to_measured(self) -> np.ndarray:
+        """``dist(x, D_X)`` for every grid point ``(G,)`` (cached), the measured data only."""
+        if self.pending_x is None or len(self.pending_x) == 0:
+            return self.distance_to_data()
         if "dist_data" not in self._cache:
             self._cache["dist_data"] = min_distance(self.grid, self.data_x)
         dist: np.ndarray = self._cache["dist_data"]
@@ -265,8 +286,8 @@ class GridExplorationContext:
         return min_distance(pts, recent) >= self.target_separation
 
     def in_trust_region(self) -> np.ndarray:
-        """``dist(x, D_X) <= d_X`` on the grid (5.83b)."""
-        return self.distance_to_data() <= self.trust_radius
+        """``dist(x, D_X) <= d_X`` on the grid (5.83b), measured data only (a batch does not widen it)."""
+        return self.distance_to_measured() <= self.trust_radius
 
     def reachable_grid(self) -> np.ndarray:
         """Mask of ``X~_c`` on the exploration grid (5.80), evaluating ``s`` only where needed.
@@ -274,11 +295,11 @@ class GridExplorationContext:
         ``eps_beta >= residual``, so grid points whose residual already reaches ``c`` are
         outside without computing the costly bound term.
         """
-        if "reachable" not in self._cache:
-            self._cache["reachable"] = reachable_mask(
+        if "reachable" not in self.model_cache:
+            self.model_cache["reachable"] = reachable_mask(
                 self.grid, self.inverse, self.forward, self.bound, self.c, self.device, self.grid_residual()
             )
-        reachable: np.ndarray = self._cache["reachable"]
+        reachable: np.ndarray = self.model_cache["reachable"]
         return reachable
 
     def true_reachable_grid(self) -> np.ndarray:
@@ -286,20 +307,20 @@ class GridExplorationContext:
 
         Raises ``TypeError`` when the plant is not :class:`KnowsTrueReachableSet`.
         """
-        if "true_reachable" not in self._cache:
+        if "true_reachable" not in self.model_cache:
             from aiml.protocols import KnowsTrueReachableSet
 
             if not isinstance(self.plant, KnowsTrueReachableSet):
                 raise TypeError("the plant does not know its true reachable set")
             x = self.grid[:, : self.grid.shape[1] - self.n_parameters]  # the plant knows x, not p
-            self._cache["true_reachable"] = np.asarray(self.plant.true_reachable(x), dtype=bool)
-        mask: np.ndarray = self._cache["true_reachable"]
+            self.model_cache["true_reachable"] = np.asarray(self.plant.true_reachable(x), dtype=bool)
+        mask: np.ndarray = self.model_cache["true_reachable"]
         return mask
 
     def grid_residual(self) -> np.ndarray:
-        if "residual" not in self._cache:
-            self._cache["residual"] = residual(self.grid, self.inverse, self.forward, self.device)
-        res: np.ndarray = self._cache["residual"]
+        if "residual" not in self.model_cache:
+            self.model_cache["residual"] = residual(self.grid, self.inverse, self.forward, self.device)
+        res: np.ndarray = self.model_cache["residual"]
         return res
 
     # ------------------------------------------------------------------ search

@@ -217,15 +217,26 @@ class ActiveLearner:
         return ErrorBound(self.beta, self.floor)
 
     # ------------------------------------------------------------------ ask
-    def exploration_context(self) -> GridExplorationContext:
-        """The explorer's view (5.4); with task parameters rows ``(x, p * parameter_scale)`` (:mod:`.target_space`)."""
+    def exploration_context(
+        self, pending: Sequence[np.ndarray] = (), model_cache: dict[str, Any] | None = None
+    ) -> GridExplorationContext:
+        """The explorer's view (5.4); with task parameters rows ``(x, p * parameter_scale)`` (:mod:`.target_space`).
+
+        ``pending``: target-space rows ``(d + k,)`` chosen earlier in this batch and not measured yet
+        (``run.batch``): they count as data for the fill distance and as recent targets, not for the
+        trust region (:attr:`GridExplorationContext.pending_x`). ``model_cache``: shared by the contexts
+        of one batch (the models do not change within it).
+        """
         data, targets = self.data_rows(), np.asarray(self.targets).reshape(-1, self.d)
         if self.k:  # (x*, p*) rows
             targets = np.concatenate([targets, np.asarray(self.target_p).reshape(-1, self.k)], axis=1)
+        pending_rows = np.asarray(pending, dtype=np.float64).reshape(-1, self.d + self.k)
+        targets = np.concatenate([targets, pending_rows], axis=0)
         inverse: Any = self.plugins.inverse
         box = self.target_box
         if self.space is not None:
             data, targets = self.space.to_explorer(data), self.space.to_explorer(targets)
+            pending_rows = self.space.to_explorer(pending_rows)
             inverse = ScaledParameterInverse(inverse, self.d, self.space.factor[self.d :])
             box = self.space.explorer_box
         return GridExplorationContext(
@@ -248,18 +259,48 @@ class ActiveLearner:
             limits=self.plugins.problem.limits,
             unsettled_u=np.asarray(self.unsettled_u).reshape(-1, self.m),
             n_parameters=self.k,
+            pending_x=pending_rows,
+            model_cache={} if model_cache is None else model_cache,
         )
 
     def propose(self) -> Proposal:
         """The next command: ``u0`` first, then ``pi(x*)`` (+ noise during the bootstrap)."""
+        return self.propose_batch(1)[0]
+
+    def propose_batch(self, q: int) -> list[Proposal]:
+        """The next ``q`` commands (``run.batch``; fewer only at ``u0``, which is always alone).
+
+        Greedy: each target is chosen with the earlier ones of the batch counted as data points at
+        their targets for the fill distance and as recent targets (5.83c), so the ``q`` spread out;
+        the trust region (5.83b) stays that of the measured data. The models do not change within a
+        batch, so ``q = 1`` is exactly :meth:`propose`.
+        """
+        if q < 1:
+            raise ValueError(f"a batch needs at least one proposal, got q = {q}")
+        proposals: list[Proposal] = []
+        pending: list[np.ndarray] = []
+        model_cache: dict[str, Any] = {}
+        while len(proposals) < q:
+            proposal = self._propose_row(self.n_rows + len(proposals), pending, model_cache)
+            proposals.append(proposal)
+            if proposal.phase == PHASE_U0:
+                break
+            pending.append(np.concatenate([proposal.target, self._parameters_or_empty(proposal)]))
+        return proposals
+
+    def _parameters_or_empty(self, proposal: Proposal) -> np.ndarray:
+        return np.zeros(0) if proposal.parameters is None else np.asarray(proposal.parameters, dtype=np.float64)
+
+    def _propose_row(self, row_index: int, pending: Sequence[np.ndarray], model_cache: dict[str, Any]) -> Proposal:
+        """The proposal for row ``row_index`` of the run, after the not yet measured rows ``pending``."""
         start = time.perf_counter()
         plant = self.plugins.plant
-        if self.n_rows == 0:
+        if row_index == 0:
             u = np.asarray(plant.u0, dtype=np.float64).copy()
             return Proposal(
                 u, np.full(self.d, np.nan), PHASE_U0, float("nan"), time.perf_counter() - start, self._parameters()
             )
-        proposed = self.plugins.explorer.propose(self.exploration_context())
+        proposed = self.plugins.explorer.propose(self.exploration_context(pending, model_cache))
         if isinstance(proposed, CommandProposal):
             return self._command_proposal(proposed, start)
         row = np.asarray(proposed, dtype=np.float64).reshape(self.d + self.k)  # (x*, p*) (5.97)
@@ -269,7 +310,7 @@ class ActiveLearner:
         est = error_estimate(row[None], self.plugins.inverse, self.plugins.forward, self.bound, self.device)
         u = est.u[0]
         phase = PHASE_EXPLORE
-        if self.n_rows < self.method.n_noisy:
+        if row_index < self.method.n_noisy:
             noise = antagonistic_noise(
                 self.noise_rng,
                 self.m,
@@ -311,7 +352,22 @@ class ActiveLearner:
         ``parameters``: the row's task parameters ``p`` ``(k,)`` (an inverse with task parameters;
         default: the parameter box's low corner); ignored for a plain inverse.
         """
+        return self.tell_batch([(u, target, outcome, parameters)])
+
+    def tell_batch(self, rows: Sequence[tuple[np.ndarray, np.ndarray, Outcome, np.ndarray | None]]) -> Update:
+        """Add the outcomes of a batch ``(u, target, outcome, parameters)`` in order, then learn once.
+
+        The forward model and ``beta`` take every row as in :meth:`tell`; ``X~_c`` and the inverse's
+        ``method.epochs`` training steps (5.81) run once, on all of them (``run.batch``).
+        """
         start = time.perf_counter()
+        for u, target, outcome, parameters in rows:
+            self._add_row(u, target, outcome, parameters)
+        loss = self._learn()
+        return Update(len(self.data_x), int(self.last_reachable.sum()), loss, time.perf_counter() - start)
+
+    def _add_row(self, u: np.ndarray, target: np.ndarray, outcome: Outcome, parameters: np.ndarray | None) -> None:
+        """Record one row; a settled outcome (or any, without ``skip_unsettled``) joins the data and refits."""
         self.n_rows += 1
         p = self.default_parameters if parameters is None else np.asarray(parameters, dtype=np.float64).reshape(-1)
         if self.k and p.size != self.k:
@@ -332,22 +388,24 @@ class ActiveLearner:
             if self.k:
                 self.data_p.append(p.copy())
             self.refresh_beta()
-        loss = float("nan")
-        if self.data_x:
-            reachable = self.estimate_reachable(self.integral_grid)
-            self.last_reachable = reachable
-            points = training_points(
-                self.integral_grid, self.training_mask(reachable), self.data_rows(), self.method.use_integral
-            )
-            if self.k:
-                points = self.parameter_training_points(self.training_mask(reachable))
-            inverse = self.plugins.inverse
-            ground = inverse.ground_command if self.k and isinstance(inverse, HasTaskParameters) else None
-            objective = InverseObjective(
-                self.plugins.forward, self.bound, self.method.eta, self.d, self.method.use_bound, self.device, ground
-            )
-            loss = self.plugins.inverse.train(objective, as_tensor(points, self.device), self.method.epochs)
-        return Update(len(self.data_x), int(self.last_reachable.sum()), loss, time.perf_counter() - start)
+
+    def _learn(self) -> float:
+        """Re-estimate ``X~_c`` on the integral grid and train the inverse (5.81); the last loss (NaN: no data)."""
+        if not self.data_x:
+            return float("nan")
+        reachable = self.estimate_reachable(self.integral_grid)
+        self.last_reachable = reachable
+        points = training_points(
+            self.integral_grid, self.training_mask(reachable), self.data_rows(), self.method.use_integral
+        )
+        if self.k:
+            points = self.parameter_training_points(self.training_mask(reachable))
+        inverse = self.plugins.inverse
+        ground = inverse.ground_command if self.k and isinstance(inverse, HasTaskParameters) else None
+        objective = InverseObjective(
+            self.plugins.forward, self.bound, self.method.eta, self.d, self.method.use_bound, self.device, ground
+        )
+        return float(inverse.train(objective, as_tensor(points, self.device), self.method.epochs))
 
     def parameter_training_points(self, mask: np.ndarray) -> np.ndarray:
         """The training set of a parameter-dependent inverse: ``(X~_c ∪ D_X) x P~`` and the data ``(x_i, p_i)``.

@@ -57,8 +57,8 @@ class ScaledParameterInverse:
             prediction: torch.Tensor = self.inner.predict(x)
             return prediction
         scale = torch.as_tensor(self.scale, dtype=x.dtype, device=x.device)
-        prediction = self.inner.predict(torch.cat([x[..., : self.d], x[..., self.d :] / scale], dim=-1))
-        return prediction
+        scaled: torch.Tensor = self.inner.predict(torch.cat([x[..., : self.d], x[..., self.d :] / scale], dim=-1))
+        return scaled
 
     def train(self, loss: Any, points: torch.Tensor, epochs: int) -> float:
         raise TypeError("explorers must not train the inverse")

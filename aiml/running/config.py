@@ -61,6 +61,15 @@ class RunSection(StrictModel):
     out: str | None = Field(None, description="run file path (.h5); default runs/<plant>-<time>.h5")
     snapshot_every: int = Field(100, ge=1, description="keep the learner state of every k-th point for reports (count)")
     torch_threads: int | None = Field(None, ge=1, le=256, description="torch intra-op threads (default: torch's)")
+    batch: int = Field(
+        1,
+        ge=1,
+        le=1024,
+        description="experiments per learner iteration, q (count): the explorer proposes q targets (greedy, each "
+        "counting the earlier ones as data for the fill distance), the plant measures them together "
+        "(apply_batch: parallel on sim-arm's workers), the learner then trains once; 1 = the thesis's loop. "
+        "u0 is alone, and batches end at multiples of snapshot_every and eval_every",
+    )
     eval_every: int = Field(
         0,
         ge=0,

@@ -99,7 +99,7 @@ class EvaluateEvery:
 
     def on_point(self, report: PointReport) -> None:
         n = report.n_rows
-        if n % self.every or f"{self.name}@{n}" in self.session.store.evaluations():
+        if not report.batch_end or n % self.every or f"{self.name}@{n}" in self.session.store.evaluations():
             return
         summary = evaluate_and_store(self.session, self.name, self.targets, during_run=True)
         if self.on_result is not None:

@@ -2,7 +2,8 @@
 
 Everything else is a collaborator with one job, as in Emukit's outer loop:
 
-- :class:`aiml.method.learner.ActiveLearner` chooses commands and learns from outcomes (ask/tell);
+- :class:`aiml.method.learner.ActiveLearner` chooses commands and learns from outcomes (ask/tell),
+  one point per iteration or ``run.batch`` points (:func:`batch_size`);
 - :class:`ReplayingPlant` applies commands, or tells the rows a resumed run already holds
   from the file instead of re-measuring them;
 - :class:`CommitToRunFile` commits each row as soon as it is measured, then its metrics and a
@@ -35,6 +36,8 @@ class PointReport:
     outcome: Outcome
     update: Update
     replayed: bool
+    batch_end: bool = True  # the last row of its batch: the learner's state is the one after ``n_rows`` rows
+    batch_rows: int = 1  # rows in this point's batch (they share one ``update``)
 
 
 class Callback(Protocol):
@@ -67,6 +70,7 @@ class ReplayingPlant:
 
     def __init__(self, apply: Callable[[np.ndarray], Outcome], plant: Any, rows: dict[str, np.ndarray] | None):
         self._apply = apply
+        self._apply_batch: Callable[[np.ndarray], list[Outcome]] = plant.apply_batch
         self._stateful = isinstance(plant, HasState)
         self._rows = rows
         self._count = 0 if rows is None else len(rows["u"])
@@ -75,8 +79,31 @@ class ReplayingPlant:
 
     def apply(self, row: int, proposal: Proposal) -> tuple[Outcome, bool]:
         """The outcome of ``proposal`` (row ``row`` of the run) and whether it came from the file."""
-        if self._rows is None or row >= self._count:
-            return self._apply(proposal.u), False
+        return self.apply_batch(row, [proposal])[0]
+
+    def apply_batch(self, first_row: int, proposals: Sequence[Proposal]) -> list[tuple[Outcome, bool]]:
+        """Outcomes of ``proposals`` (rows ``first_row``, ... of the run), each with whether it came from the file.
+
+        Rows the file holds are told from it; the others are measured together, by the plant's
+        ``apply_batch`` when there are several (one ``apply`` for one).
+        """
+        results: list[tuple[Outcome, bool] | None] = [None] * len(proposals)
+        fresh: list[int] = []
+        for i, proposal in enumerate(proposals):
+            if self._rows is None or first_row + i >= self._count:
+                fresh.append(i)
+            else:
+                results[i] = (self._replay(first_row + i, proposal), True)
+        if len(fresh) == 1:
+            results[fresh[0]] = (self._apply(proposals[fresh[0]].u), False)
+        elif fresh:
+            outcomes = self._apply_batch(np.stack([proposals[i].u for i in fresh]))
+            for i, outcome in zip(fresh, outcomes, strict=True):
+                results[i] = (outcome, False)
+        return [r for r in results if r is not None]
+
+    def _replay(self, row: int, proposal: Proposal) -> Outcome:
+        assert self._rows is not None
         stored_u = self._rows["u"][row]
         if not np.array_equal(stored_u, proposal.u):
             self.mismatches += 1
@@ -89,21 +116,22 @@ class ReplayingPlant:
             proposal.parameters = self._rows["parameters"][row].copy()
         if self._stateful:
             self._apply(proposal.u)
-        outcome = Outcome(
+        return Outcome(
             x=self._rows["x"][row].copy(),
             settled=bool(self._rows["settled"][row]),
             time_s=float(self._rows["plant_time_s"][row]),
         )
-        return outcome, True
 
 
 class CommitToRunFile:
     """Commits a run's rows, metrics and checkpoints, in the order that makes a kill cost one point.
 
-    1. before a point, the disk must have room for it (:meth:`RunFile.check_free_space`);
+    1. before a point (a batch), the disk must have room for it (:meth:`RunFile.check_free_space`);
     2. a measured row is committed before the learner trains on it (:meth:`commit_row`);
-    3. after training, the metrics row and a checkpoint (:meth:`on_point`); checkpoints at
-       multiples of ``snapshot_every`` are kept, the others replaced by the newest.
+    3. after training, the metrics row and, at the end of a batch, a checkpoint (:meth:`on_point`);
+       checkpoints at multiples of ``snapshot_every`` are kept, the others replaced by the newest.
+       With ``run.batch = q`` a kill costs at most the batch in flight: its committed rows are
+       replayed from the file on resume.
     """
 
     def __init__(self, store: Any, learner: ActiveLearner, snapshot_every: int) -> None:
@@ -142,9 +170,11 @@ class CommitToRunFile:
                 "train_loss": update.train_loss,
                 "target_estimate": proposal.target_estimate,
                 "target_error": float(np.linalg.norm(np.asarray(report.outcome.x) - proposal.target)),
-                "learner_s": proposal.seconds + update.seconds,
+                "learner_s": proposal.seconds + update.seconds / max(report.batch_rows, 1),
             }
         )
+        if not report.batch_end:
+            return
         states, extra = self.learner.state()
         plant = self.learner.plugins.plant
         if isinstance(plant, ReportsDiagnostics):  # e.g. a robot's link counters, kept with the checkpoint
@@ -152,6 +182,21 @@ class CommitToRunFile:
         n = report.n_rows
         keep = {k for k in self.store.checkpoints() if k % self.snapshot_every == 0} | {n}
         self.store.write_checkpoint(n, states, extra, keep=keep)
+
+
+def batch_size(n_rows: int, budget: int, batch: int, boundaries: Sequence[int]) -> int:
+    """Rows in the next batch: ``batch``, but ``u0`` alone, and never past the budget or a multiple of a boundary.
+
+    The boundaries (``snapshot_every``, ``eval_every``) make every kept checkpoint and every evaluation
+    fall at the end of a batch, where the learner's state is the one after exactly that many rows.
+    """
+    if n_rows == 0:
+        return 1
+    size = min(batch, budget - n_rows)
+    for every in boundaries:
+        if every > 0:
+            size = min(size, every - n_rows % every)
+    return max(size, 1)
 
 
 def run_loop(
@@ -163,20 +208,32 @@ def run_loop(
     callbacks: Sequence[Callback] = (),
     stop: StopFlag | None = None,
     replay: dict[str, np.ndarray] | None = None,
+    batch: int = 1,
+    boundaries: Sequence[int] = (),
 ) -> LoopResult:
-    """Collect points until ``budget`` rows (``replay``: rows in the file beyond the learner's checkpoint)."""
+    """Collect points until ``budget`` rows (``replay``: rows in the file beyond the learner's checkpoint).
+
+    ``batch``: rows proposed, measured and learned from per iteration (``run.batch``, :func:`batch_size`);
+    ``boundaries``: further row counts (e.g. ``eval_every``) at whose multiples a batch must end.
+    """
     stop = stop or StopFlag()
     plant = ReplayingPlant(apply, learner.plugins.plant, replay)
     commit = CommitToRunFile(store, learner, snapshot_every)
     while learner.n_rows < budget and not stop.requested:
         commit.before_point()
-        proposal = learner.propose()
-        outcome, replayed = plant.apply(learner.n_rows, proposal)
-        commit.commit_row(proposal, outcome, replayed)
-        update = learner.tell(proposal.u, proposal.target, outcome, proposal.parameters)
-        report = PointReport(learner.n_rows, budget, proposal, outcome, update, replayed)
-        for callback in (commit, *callbacks):
-            callback.on_point(report)
+        first = learner.n_rows
+        q = batch_size(first, budget, batch, (snapshot_every, *boundaries))
+        proposals = learner.propose_batch(q)
+        measured = plant.apply_batch(first, proposals)
+        for proposal, (outcome, replayed) in zip(proposals, measured, strict=True):
+            commit.commit_row(proposal, outcome, replayed)
+        rows = [(p.u, p.target, o, p.parameters) for p, (o, _) in zip(proposals, measured, strict=True)]
+        update = learner.tell_batch(rows)
+        for i, (proposal, (outcome, replayed)) in enumerate(zip(proposals, measured, strict=True)):
+            last = i == len(proposals) - 1
+            report = PointReport(first + i + 1, budget, proposal, outcome, update, replayed, last, len(proposals))
+            for callback in (commit, *callbacks):
+                callback.on_point(report)
     stopped_early = stop.requested and learner.n_rows < budget
     return LoopResult(learner.n_rows, stopped_early, plant.mismatches, plant.warnings)
 

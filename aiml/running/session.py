@@ -197,6 +197,8 @@ def explore(session: Session, callbacks: Sequence[Callback] = (), stop: StopFlag
             callbacks,
             stop,
             replay=session.pending_rows,
+            batch=cfg.run.batch,
+            boundaries=(cfg.run.eval_every,),
         )
     except BaseException:  # a plant or link fault, a second Ctrl-C: what is committed stays valid
         session.store.set_status("interrupted")

@@ -39,7 +39,8 @@ KEEP_POINTS = 200_000
 
 def lipschitz_drop(rho: np.ndarray) -> np.ndarray:
     """Largest change of ``s`` within normalised distance ``rho``: ``sqrt(2 (1 - exp(-rho^2 / 2)))``."""
-    return np.sqrt(2.0 * -np.expm1(-0.5 * rho**2))
+    drop: np.ndarray = np.sqrt(2.0 * -np.expm1(-0.5 * rho**2))
+    return drop
 
 
 class ForwardSweep:

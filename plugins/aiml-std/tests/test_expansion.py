@@ -60,8 +60,21 @@ def test_every_fourth_proposal_is_a_command_inside_the_trust_region_in_u():
                 phi, s = forward.predict_with_error_scale(torch.as_tensor(proposed.u))
             assert float(s.max()) <= explorer.config.uncertainty_limit
             np.testing.assert_allclose(proposed.predicted_x, phi.numpy())
-            explorer._pending = -1  # not told: nothing to score in this unit test
+            explorer._pending_n, explorer._pending_u = [], []  # not told: nothing to score in this unit test
     assert kinds == [False, False, False, True] * 2
+
+
+def _score(explorer, forward, inverse, U, X, outcomes, pending_x=None):
+    """Tell ``explorer`` that its pending expansion steps (commands ``0.9 + 0.01 i``) gave ``outcomes``
+    (rows ``(2,)``, ``None``: did not settle), then let it score them."""
+    commands = [np.full(3, 0.9 + 0.01 * i) for i in range(len(outcomes))]
+    explorer._pending_n, explorer._pending_u = [len(X)] * len(commands), commands
+    settled = [(u, x) for u, x in zip(commands, outcomes, strict=True) if x is not None]
+    data_u = np.vstack([U, *[u for u, _ in settled]])
+    data_x = np.vstack([X, *[x for _, x in settled]])
+    ctx = _context(forward, inverse, data_u, data_x, np.random.default_rng(0))
+    ctx.pending_x = pending_x
+    explorer._record_pending(ctx)
 
 
 def test_share_falls_when_expansions_stop_finding_new_configurations_and_rises_again():
@@ -71,17 +84,39 @@ def test_share_falls_when_expansions_stop_finding_new_configurations_and_rises_a
     )
     assert explorer.share() == 0.5  # no record yet: expand at the full share
     for _ in range(4):  # expansions whose outcome repeats a known configuration
-        explorer._pending = len(X)
-        explorer._record_pending(_context(forward, inverse, U, np.vstack([X, X[:1]]), np.random.default_rng(0)))
+        _score(explorer, forward, inverse, U, X, [X[0]])
     assert abs(explorer.share() - 0.1) < 1e-12
     for _ in range(2):  # two that land far from everything
-        explorer._pending = len(X)
-        explorer._record_pending(_context(forward, inverse, U, np.vstack([X, [[5.0, 5.0]]]), np.random.default_rng(0)))
+        _score(explorer, forward, inverse, U, X, [np.array([5.0, 5.0])])
     assert abs(explorer.share() - (0.1 + 0.4 * 0.5)) < 1e-12
     # an expansion whose outcome was not added (unsettled) counts as a failure
-    explorer._pending = len(X)
-    explorer._record_pending(_context(forward, inverse, U, X, np.random.default_rng(0)))
+    _score(explorer, forward, inverse, U, X, [None])
     assert explorer._outcomes[-1] is False
+
+
+def test_expansion_steps_of_one_batch_are_scored_together_once_the_batch_is_measured():
+    forward, inverse, U, X = _models()
+    explorer = Expansion(Expansion.Config(window=10), PluginContext(rng=np.random.default_rng(0)))
+    # mid-batch (targets pending): nothing is scored, the steps stay pending
+    _score(explorer, forward, inverse, U, X, [np.array([5.0, 5.0])], pending_x=X[:1])
+    assert explorer._outcomes == [] and len(explorer._pending_n) == 1
+    # three steps in one batch: far (new), unsettled, and a repeat of a known configuration
+    _score(explorer, forward, inverse, U, X, [np.array([5.0, 5.0]), None, X[3]])
+    assert explorer._outcomes == [True, False, False]
+    assert explorer._pending_n == [] and explorer._pending_u == []
+
+
+def test_a_pending_step_of_an_older_checkpoint_is_scored_by_its_data_index():
+    forward, inverse, U, X = _models()
+    explorer = Expansion(Expansion.Config(), PluginContext(rng=np.random.default_rng(0)))
+    explorer.load_state_dict(
+        {"accumulator": np.asarray(0.5), "outcomes": np.zeros(0, bool), "pending": np.asarray(len(X))}
+    )
+    data_x = np.vstack([X, [[5.0, 5.0]]])
+    explorer._record_pending(
+        _context(forward, inverse, np.vstack([U, np.full(3, 0.2)]), data_x, np.random.default_rng(0))
+    )
+    assert explorer._outcomes == [True]
 
 
 def test_state_round_trip_continues_the_same_schedule():

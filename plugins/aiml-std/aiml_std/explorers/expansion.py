@@ -31,7 +31,8 @@ An expansion step therefore chooses a *command*, not a target (:class:`CommandPr
 
 How often: a share ``p`` of the proposals are expansions (the rest are (5.83)); ``p`` follows
 the recent expansions' success, i.e. whether their outcomes landed at least ``max(d_T, c)``
-from every earlier outcome: while expansion keeps finding new configurations ``p`` stays at
+from every earlier outcome (scored when the next batch begins, so several expansion steps may share
+a batch, ``run.batch``): while expansion keeps finding new configurations ``p`` stays at
 ``share_max``, once it only lands among known ones ``p`` falls towards ``share_min``. The
 schedule is a deterministic accumulator (no extra randomness), and the explorer's state
 (the success record) is part of the checkpoint, so runs are reproducible and resumable.
@@ -82,7 +83,10 @@ class Expansion:
         self.config = config
         self._accumulator = 0.0
         self._outcomes: list[bool] = []  # success of each finished expansion step, oldest first
-        self._pending = -1  # data count when the last expansion was proposed (-1: none pending)
+        # expansion steps not scored yet: the data count when each was proposed, and its command
+        # (a NaN row: a checkpoint of an older version, scored by the row at that data index)
+        self._pending_n: list[int] = []
+        self._pending_u: list[np.ndarray] = []
 
     # ------------------------------------------------------------------ schedule
     def share(self) -> float:
@@ -93,16 +97,30 @@ class Expansion:
         return cfg.share_min + (cfg.share_max - cfg.share_min) * rate
 
     def _record_pending(self, ctx: ExplorationContext) -> None:
-        """Score the previous expansion step now that its outcome is (or is not) in the data."""
-        if self._pending < 0:
+        """Score the expansion steps of the previous batch, now that their outcomes are (or are not) in the data.
+
+        A step succeeded if its command joined the data (it settled) at least ``max(d_T, c)`` from every
+        earlier configuration. Within a batch (``ctx.pending_x`` not empty) nothing is scored yet.
+        """
+        if not self._pending_n or (ctx.pending_x is not None and len(ctx.pending_x) > 0):
             return
-        n = len(ctx.data_x)
-        success = False
-        if n > self._pending:  # the outcome settled and was added at index _pending
-            novelty = float(min_distance(ctx.data_x[self._pending][None], ctx.data_x[: self._pending])[0])
-            success = novelty >= max(ctx.target_separation, ctx.c)
-        self._outcomes.append(success)
-        self._pending = -1
+        data_u, data_x = np.asarray(ctx.data_u), np.asarray(ctx.data_x)
+        for start, u in zip(self._pending_n, self._pending_u, strict=True):
+            index = self._data_index(data_u, start, u)
+            success = False
+            if index is not None and index > 0:
+                novelty = float(min_distance(data_x[index][None], data_x[:index])[0])
+                success = novelty >= max(ctx.target_separation, ctx.c)
+            self._outcomes.append(success)
+        self._pending_n, self._pending_u = [], []
+
+    @staticmethod
+    def _data_index(data_u: np.ndarray, start: int, u: np.ndarray) -> int | None:
+        """Index of command ``u`` among the data rows from ``start`` on (``None``: it did not settle)."""
+        if np.all(np.isnan(u)):  # an older checkpoint: the step's row was the one at index ``start``
+            return start if len(data_u) > start else None
+        hits = np.flatnonzero(np.all(data_u[start:] == u, axis=1)) if len(data_u) > start else []
+        return start + int(hits[0]) if len(hits) else None
 
     def propose(self, ctx: ExplorationContext) -> np.ndarray | CommandProposal:
         self._record_pending(ctx)
@@ -111,7 +129,8 @@ class Expansion:
             proposal = self._expansion_step(ctx)
             if proposal is not None:
                 self._accumulator -= 1.0
-                self._pending = len(ctx.data_x)
+                self._pending_n.append(len(ctx.data_x))
+                self._pending_u.append(np.asarray(proposal.u, dtype=np.float64).copy())
                 return proposal
         self._accumulator = min(self._accumulator, 1.0)
         return trust_region_target(ctx)
@@ -156,7 +175,7 @@ class Expansion:
         allowed = ctx.history_allows(phi_np)
         if allowed.any():
             cand, phi_np = cand[allowed], phi_np[allowed]
-        gain = min_distance(phi_np, ctx.data_x)
+        gain = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
         best = int(np.argmax(gain))
         return CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy())
 
@@ -188,7 +207,8 @@ class Expansion:
         return {
             "accumulator": np.asarray(self._accumulator),
             "outcomes": np.asarray(self._outcomes, dtype=bool),
-            "pending": np.asarray(self._pending),
+            "pending_n": np.asarray(self._pending_n, dtype=np.int64),
+            "pending_u": np.stack(self._pending_u) if self._pending_u else np.zeros((0, 0)),
         }
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
@@ -196,4 +216,11 @@ class Expansion:
             return
         self._accumulator = float(np.asarray(state["accumulator"]))
         self._outcomes = [bool(v) for v in np.asarray(state["outcomes"]).reshape(-1)]
-        self._pending = int(np.asarray(state["pending"]))
+        if "pending_n" in state:
+            self._pending_n = [int(v) for v in np.asarray(state["pending_n"]).reshape(-1)]
+            rows = np.asarray(state["pending_u"], dtype=np.float64)
+            self._pending_u = [row.copy() for row in rows.reshape(len(self._pending_n), -1)] if self._pending_n else []
+        else:  # a checkpoint of an older version: one pending step, scored by its data index
+            pending = int(np.asarray(state["pending"]))
+            self._pending_n = [pending] if pending >= 0 else []
+            self._pending_u = [np.full(1, np.nan)] if pending >= 0 else []
