@@ -107,3 +107,46 @@ def test_a_bad_spec_is_one_usage_error_naming_the_field(tmp_path, text, needle):
     with pytest.raises(UsageError) as info:
         load_spec(_spec(tmp_path, text))
     assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def test_variants_are_named_overlays_crossed_with_the_axes(tmp_path):
+    spec = load_spec(
+        _spec(
+            tmp_path,
+            """
+            [base.method]
+            c = 0.02
+            [variants.proposed]
+            explorer.name = "fill-distance"
+            [variants.random-box-no-integral]
+            explorer.name = "random-box"
+            method.use_integral = false
+            [axes]
+            seed = [0, 1]
+            """,
+        )
+    )
+    runs = spec.expand()
+    assert [r.name for r in runs] == [
+        "seed=0,variant=proposed",
+        "seed=0,variant=random-box-no-integral",
+        "seed=1,variant=proposed",
+        "seed=1,variant=random-box-no-integral",
+    ]
+    last = runs[-1].raw
+    assert last["explorer"] == {"name": "random-box"} and last["method"] == {"c": 0.02, "use_integral": False}
+    assert runs[0].raw["method"] == {"c": 0.02} and runs[0].axes == {"seed": 0, "variant": "proposed"}
+    assert spec.field("variant") == "variants"
+
+
+def test_variants_alone_make_a_sweep_and_bad_variants_are_refused(tmp_path):
+    alone = load_spec(_spec(tmp_path, "[variants.a]\nmethod.c = 0.01\n[variants.b]\nmethod.c = 0.05\n"))
+    assert [r.name for r in alone.expand()] == ["variant=a", "variant=b"]
+    for text, message in [
+        ("[variants.a]\nbogus.c = 1\n", "unknown section"),
+        ('[variants.a]\nrun.out = "x.h5"\n', "run.out"),
+        ('[variants."a b"]\nmethod.c = 1\n', "variant name"),
+        ('[variants.a]\nmethod.c = 1\n[axes]\nvariant = ["a"]\n', "not an axis key"),
+    ]:
+        with pytest.raises(UsageError, match=message):
+            load_spec(_spec(tmp_path, text, name="bad.toml"))

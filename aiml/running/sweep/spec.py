@@ -17,6 +17,10 @@
     explorer = ["expansion", "random-box"]        # shorthand of explorer.name
     "method.use_integral" = [true, false]
 
+    [variants.random-box-no-integral]   # optional: named overlays, the rows of a table; an axis "variant"
+    explorer.name = "random-box"        # over their names, after the [axes] (it varies fastest)
+    method.use_integral = false
+
 A run's name is derived from its axis values alone, in the order the spec lists the axes
 (``seed=0,explorer=expansion,method.use_integral=true``), so a rerun of the same spec finds the
 same files. Nothing here imports a plugin: the configs are resolved in
@@ -53,6 +57,8 @@ NOT_AXES = {
     "run.out": "the sweep names the run files itself (runs/<name>.h5)",
     "run.torch_threads": "it is one value for the whole sweep ([sweep] torch_threads), so workers can be sized by it",
 }
+#: The axis over the spec's ``[variants]`` (named config overlays).
+VARIANT_AXIS = "variant"
 #: Longest run name (characters) before it is shortened and given a hash.
 MAX_NAME = 160
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]")
@@ -89,9 +95,12 @@ class SweepSpec:
     budget: int | None
     torch_threads: int
     evaluate: bool
+    variants: dict[str, dict[str, Any]] | None = None  # name -> config overlay; the axis "variant" when given
 
     def field(self, axis: str) -> str:
-        """The config field (``section.key``) an axis key stands for."""
+        """The config field (``section.key``) an axis key stands for (``variants`` for the variant axis)."""
+        if axis == VARIANT_AXIS and self.variants:
+            return "variants"
         return SHORTHANDS.get(axis, axis)
 
     def expand(self) -> list[PlannedRun]:
@@ -111,6 +120,9 @@ class SweepSpec:
             run["budget"] = self.budget
         run["torch_threads"] = self.torch_threads
         for key, value in combo.items():
+            if key == VARIANT_AXIS and self.variants:
+                raw = deep_merge(raw, self.variants[value])
+                continue
             set_path(raw, self.field(key).split("."), value)
         return raw
 
@@ -169,6 +181,27 @@ def _check_axis(key: str, values: Any, where: str) -> None:
         raise UsageError(f"{where}: axis {key!r} lists {', '.join(twice)} more than once")
 
 
+def _check_variants(table: Any, where: str) -> dict[str, dict[str, Any]]:
+    """The ``[variants.NAME]`` tables: each a config overlay of known sections, without the sweep's own fields."""
+    if table is None:
+        return {}
+    if not isinstance(table, dict) or not all(isinstance(v, dict) for v in table.values()):
+        raise UsageError(f"{where}: [variants] must hold tables [variants.NAME] of config sections")
+    for name, overlay in table.items():
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._+-]*", name):
+            raise UsageError(f"{where}: variant name {name!r}: use letters, digits and ._+- only")
+        unknown = sorted(set(overlay) - set(SECTIONS))
+        if unknown:
+            raise UsageError(
+                f"{where}: [variants.{name}] has unknown section(s) {unknown}; allowed: {', '.join(SECTIONS)}"
+            )
+        for field, why in NOT_AXES.items():
+            section, key = field.split(".")
+            if key in overlay.get(section, {}):
+                raise UsageError(f"{where}: [variants.{name}] sets {field}, which a variant cannot: {why}")
+    return dict(table)
+
+
 def load_spec(path: Path) -> SweepSpec:
     """Read and check a spec file; every problem is one :class:`UsageError` naming the spec and the field."""
     where = f"sweep spec {str(path)!r}"
@@ -181,9 +214,9 @@ def load_spec(path: Path) -> SweepSpec:
         raise UsageError(f"{where} is not a TOML text file (not UTF-8 at byte {exc.start})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"{where} is not valid TOML: {exc}") from exc
-    unknown = sorted(set(data) - {"sweep", "base", "axes"})
+    unknown = sorted(set(data) - {"sweep", "base", "axes", "variants"})
     if unknown:
-        raise UsageError(f"{where}: unknown table(s) {unknown}; allowed: sweep, base, axes")
+        raise UsageError(f"{where}: unknown table(s) {unknown}; allowed: sweep, base, axes, variants")
     try:
         section = SweepSection.model_validate(data.get("sweep", {}))
     except ValidationError as exc:
@@ -198,10 +231,13 @@ def load_spec(path: Path) -> SweepSpec:
     base = deep_merge(base, inline)
     if base.get("run", {}).get("out") is not None:
         raise UsageError(f"{where}: the base sets run.out, but a sweep names its run files itself; remove it")
+    variants = _check_variants(data.get("variants"), where)
     axes_table = data.get("axes", {})
-    if not isinstance(axes_table, dict) or not axes_table:
+    if not isinstance(axes_table, dict) or (not axes_table and not variants):
         raise UsageError(f"{where}: no [axes] table; give at least one axis, e.g. seed = [0, 1]")
     axes = _flatten(axes_table)
+    if VARIANT_AXIS in axes:
+        raise UsageError(f"{where}: {VARIANT_AXIS!r} is not an axis key; name the variants in [variants.NAME] tables")
     fields = [SHORTHANDS.get(k, k) for k in axes]
     for key, values in axes.items():
         _check_axis(key, values, where)
@@ -211,12 +247,15 @@ def load_spec(path: Path) -> SweepSpec:
     threads = section.torch_threads or base.get("run", {}).get("torch_threads") or 1
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise UsageError(f"{where}: run.torch_threads of the base must be a positive whole number, got {threads!r}")
+    if variants:
+        axes = {**axes, VARIANT_AXIS: list(variants)}  # fastest: a partial sweep has every variant
     return SweepSpec(
         path=path,
         text=text,
         name=section.name or _UNSAFE.sub("_", path.stem),
         base=base,
         axes=axes,
+        variants=variants or None,
         budget=section.budget,
         torch_threads=int(threads),
         evaluate=section.evaluate,
