@@ -8,6 +8,9 @@
    exploration on the 100x100 grid), read from the ``learner_s`` metric of a real
    planar-arm run with the thesis's settings, as the median over the 21 iterations
    around n = 100, 300, 600, 1200; and a breakdown of one iteration at the largest n.
+4. ``learner_state``: one learner iteration on a prepared state of n planar-arm points (random
+   commands, thesis settings; minutes instead of a 1200-point run), on the CPU and, where torch sees
+   a CUDA device, on the GPU (the "gpu" entry says when there is none). ``--only state`` runs it alone.
 """
 
 from __future__ import annotations
@@ -105,11 +108,72 @@ def breakdown(path: Path) -> dict[str, float]:
         session.close()
 
 
+def learner_state(n: int, device: str, repeats: int = 3) -> dict[str, float]:
+    """Seconds of one learner iteration (propose + tell) at ``n`` planar-arm points on ``device``.
+
+    The state: ``n - 1`` random commands in the limits and their outcomes, told to the forward model
+    directly; then ``repeats`` ordinary iterations (the first warms up caches and, on a GPU, kernels),
+    of which the median is reported, with the share of the inverse's training in it.
+    """
+    import torch
+
+    from aiml.method.learner import ActiveLearner
+    from aiml.running.assemble import build, resolve
+
+    raw = {
+        "plant": {"name": "planar-arm"},
+        "run": {"budget": n + repeats, "seed": 0, "device": device},
+        "method": {"beta": 2.0},
+        "forward": {"name": "krr", "length_scale": 0.5, "sigma": 1e-3},
+        "explorer": {"name": "fill-distance"},
+    }
+    resolved = resolve(raw)
+    plugins = build(resolved)
+    learner = ActiveLearner(plugins, resolved.config.method, device)
+    limits = plugins.problem.limits
+    commands = limits.low_array + np.random.default_rng(0).random((n - 1, plugins.problem.m)) * limits.width
+    for u, outcome in zip(commands, plugins.plant.apply_batch(commands), strict=True):
+        plugins.forward.add(u, np.asarray(outcome.x))
+        learner.data_u.append(u)
+        learner.data_x.append(np.asarray(outcome.x))
+    learner.n_rows = len(learner.data_x) + 1  # past u0: every proposal comes from the explorer
+    learner.refresh_beta()
+    totals, trainings = [], []
+    for _ in range(repeats + 1):
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        proposal = learner.propose()
+        outcome = plugins.plant.apply(proposal.u)
+        update = learner.tell(proposal.u, proposal.target, outcome)
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        totals.append(proposal.seconds + update.seconds)
+        trainings.append(update.seconds)
+    plugins.plant.close()
+    return {
+        "n": n,
+        "device": device,
+        "learner_s_median": float(np.median(totals[1:])),
+        "tell_s_median": float(np.median(trainings[1:])),
+        "training_points": int(update.n_xc + update.n),
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+def gpu_section(n: int) -> dict:
+    """The learner on CUDA where torch sees a device; otherwise a record that says there is none."""
+    import torch
+
+    if not torch.cuda.is_available():
+        return {"available": False, "note": "no CUDA device visible to torch on this machine: GPU section skipped"}
+    return {"available": True, "name": torch.cuda.get_device_name(0), **learner_state(n, "cuda")}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("bench/results.json"))
     parser.add_argument("--max-n", type=int, default=1200)
-    parser.add_argument("--only", choices=["learner", "sim-arm"], default=None, help="run one part only")
+    parser.add_argument("--only", choices=["learner", "sim-arm", "state"], default=None, help="run one part only")
     args = parser.parse_args()
     results: dict = json.loads(args.out.read_text()) if args.out.exists() else {}
     results["machine"] = {
@@ -117,6 +181,12 @@ def main() -> None:
         "python": platform.python_version(),
         "processor": platform.processor() or platform.machine(),
     }
+    if args.only in (None, "state"):
+        results["learner_state"] = {"cpu": learner_state(args.max_n, "cpu"), "gpu": gpu_section(args.max_n)}
+        print(json.dumps(results["learner_state"], indent=1))
+    if args.only == "state":
+        args.out.write_text(json.dumps(results, indent=2, sort_keys=True))
+        return
     if args.only != "learner":
         results["sim_arm"] = sim_arm()
         print(json.dumps(results["sim_arm"], indent=1))
