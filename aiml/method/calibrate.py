@@ -106,7 +106,7 @@ def automatic_fit_check(
     beta = model.calibrated_beta(coverage)
     held_u, held_x = commands[n_train:], outcomes[n_train:]
     with torch.no_grad():
-        pred, scale = (t.numpy() for t in model.predict_with_error_scale(torch.as_tensor(held_u)))
+        pred, scale = (t.cpu().numpy() for t in model.predict_with_error_scale(torch.as_tensor(held_u)))
     error = np.linalg.norm(pred - held_x, axis=1)
     bound = np.sqrt(((np.asarray(beta) * scale) ** 2).sum(1)) if beta is not None else np.full(len(error), np.inf)
     fit = model.fitted

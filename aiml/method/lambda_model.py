@@ -41,7 +41,7 @@ class LambdaModel:
         import torch
 
         with torch.no_grad():
-            out: FloatArray = self.model.predict(torch.as_tensor(np.asarray(u, dtype=np.float64))).numpy()
+            out: FloatArray = self.model.predict(torch.as_tensor(np.asarray(u, dtype=np.float64))).cpu().numpy()
         return out
 
 
