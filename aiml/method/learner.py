@@ -306,6 +306,8 @@ class ActiveLearner:
         row = np.asarray(proposed, dtype=np.float64).reshape(self.d + self.k)  # (x*, p*) (5.97)
         if self.space is not None:
             row = self.space.from_explorer(row)
+        if self.k and row_index < self.method.n_noisy:
+            row[self.d :] = self.bootstrap_parameters(row_index)
         target = row[: self.d]
         est = error_estimate(row[None], self.plugins.inverse, self.plugins.forward, self.bound, self.device)
         u = est.u[0]
@@ -322,6 +324,19 @@ class ActiveLearner:
             u = np.clip(u + noise, limits.low_array, limits.high_array)
             phase = PHASE_BOOTSTRAP
         return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start, self._parameters(row))
+
+    def bootstrap_parameters(self, row_index: int) -> np.ndarray:
+        """``p*`` of bootstrap row ``row_index`` (thesis 6.1's noisy start, extended to 5.6): the levels in turn.
+
+        Why: ``pi(x, p) ~ u0 + g(p)`` before training, so a bootstrap at the explorer's ``p`` (the low
+        corner, where ``u0`` is) leaves every other level without data; commands at a higher ground
+        level then lie far from every datum in ``U``, their error estimate is large, and the
+        fill-distance explorers never choose them (on sim-arm, 600 points explored p = 0-0.1 of
+        0-0.2). Cycling the levels puts start data at every level of ``method.parameter_levels``.
+        """
+        levels = self.integral_grid[: self.method.parameter_levels**self.k, self.d :]
+        level: np.ndarray = levels[row_index % len(levels)].copy()
+        return level
 
     def _parameters(self, row: np.ndarray | None = None) -> np.ndarray | None:
         """``p`` of a proposal: the last ``k`` entries of a target-space ``row``, else the default; None if k = 0."""

@@ -203,3 +203,19 @@ def test_cocontraction_experiment_needs_a_plant_that_measures_stiffness(tmp_path
     _run(_raw(), tmp_path / "run.h5", 4)
     with pytest.raises(UsageError, match="measures stiffness"):
         run_experiment("cocontraction", tmp_path / "run.h5", tmp_path / "fig")
+
+
+def test_the_bootstrap_puts_start_data_at_every_level_of_p(tmp_path):
+    """Before training pi(x, p) ~ u0 + p: the noisy start rows take the levels in turn, so that every
+    ground level has data near it (a bootstrap at p = 0 alone left sim-arm's p >= 0.15 unexplored)."""
+    raw = _raw()
+    raw["method"] = {**raw["method"], "n_noisy": 11}
+    _run(raw, tmp_path / "run.h5", 11)
+    with RunFile.open(tmp_path / "run.h5") as run:
+        rows = run.samples()
+    count = FAST["method"]["parameter_levels"]
+    levels = np.linspace(0.0, 0.2, count)  # the levels over the parameter box [0, 0.2]
+    boot = np.flatnonzero(rows["phase"] == 1)  # the target rows of the start (expansion may propose commands)
+    assert len(boot) >= 7
+    np.testing.assert_allclose(rows["parameters"][boot, 0], levels[boot % count], atol=1e-12)
+    assert set(np.round(rows["parameters"][boot, 0], 3)) == set(np.round(levels, 3))
