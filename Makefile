@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install quickstart test browser test-slow lint bench example results planar-auto extensions sim-arm-data sim-arm-study sim-arm-results sim-arm-thesis-results clean
+.PHONY: install quickstart test browser test-slow lint bench example results planar-auto extensions sim-arm-data sim-arm-study sim-arm-results sim-arm-thesis-results planar-tables sim-arm-tables batch-bench clean
 
 install: $(STAMP)
 
@@ -79,6 +79,21 @@ sim-arm-results: install
 sim-arm-thesis-results: install
 	CONFIG=examples/sim-arm-thesis.toml TAG=sim-arm-1200 bash bench/sim_arm_seeds.sh 0 1 2 3 4
 	$(BIN)/aiml report docs/results/runs/sim-arm-1200-s0.h5 --out docs/results/sim-arm-1200-report
+
+# The thesis's tables 6.1, 6.2 and the 6.8 ablations as sweeps (issue 11; resumable: rerun to continue).
+# planar-arm: 15 variants x 5 seeds x 600 points, about 5 h of one core. sim-arm: x 1200 points, about a day.
+planar-tables: install
+	$(BIN)/aiml sweep examples/planar-tables.toml
+	$(BIN)/python bench/tables.py sweeps/planar-tables --out docs/results/planar-tables.json
+
+sim-arm-tables: install
+	$(BIN)/aiml sweep examples/sim-arm-tables.toml
+	$(BIN)/python bench/tables.py sweeps/sim-arm-tables --out docs/results/sim-arm-tables.json
+
+# Batch exploration on sim-arm, q = 1, 2, 4, 8 x 3 seeds, one run at a time (about 40 min of one core).
+batch-bench: install
+	$(BIN)/aiml sweep examples/sim-arm-batch.toml --workers 1
+	$(BIN)/python bench/batch_compare.py sweeps/sim-arm-batch --out docs/results/sim-arm-batch
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
