@@ -8,6 +8,9 @@
    exploration on the 100x100 grid), read from the ``learner_s`` metric of a real
    planar-arm run with the thesis's settings, as the median over the 21 iterations
    around n = 100, 300, 600, 1200; and a breakdown of one iteration at the largest n.
+5. ``sim_arm_run`` (``--only sim-arm-run``, not in the default set: about 40 min): a 1200-point sim-arm
+   run with the defaults, ``run.batch = 1`` (the thesis's loop, the baseline) and ``4`` in the same
+   bench, on all cores; wall times (evaluation excluded), their ratio, and the grid137 error at the end.
 4. ``learner_state``: one learner iteration on a prepared state of n planar-arm points (random
    commands, thesis settings; minutes instead of a 1200-point run), on the CPU and, where torch sees
    a CUDA device, on the GPU (the "gpu" entry says when there is none). ``--only state`` runs it alone.
@@ -160,6 +163,34 @@ def learner_state(n: int, device: str, repeats: int = 3) -> dict[str, float]:
     }
 
 
+def sim_arm_run(budget: int, batches: tuple[int, ...] = (1, 4)) -> dict:
+    """Wall time of a ``budget``-point sim-arm run with the defaults per ``run.batch``, and the final error."""
+    from aiml.running.assemble import resolve
+    from aiml.running.curve import evaluate_and_store
+    from aiml.running.session import create, explore
+
+    out: dict = {"budget": budget, "cpus": os.cpu_count(), "by_batch": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for q in batches:
+            raw = {"plant": {"name": "sim-arm"}, "run": {"budget": budget, "seed": 0, "batch": q}}
+            session = create(resolve(raw), Path(tmp) / f"q{q}.h5")
+            try:
+                start = time.perf_counter()
+                explore(session)
+                wall = time.perf_counter() - start
+                targets = session.plugins.plant.targets("grid137")
+                summary = evaluate_and_store(session, "grid137", targets, during_run=False)
+            finally:
+                session.close()
+            out["by_batch"][str(q)] = {"wall_s": wall, "grid137_mean_error_m": float(summary["mean_error"])}
+            print(f"sim-arm {budget} points, batch {q}: {wall / 60:.1f} min, {1000 * summary['mean_error']:.2f} mm")
+    base = out["by_batch"].get("1", {}).get("wall_s")
+    for entry in out["by_batch"].values():
+        entry["wall_ratio_to_batch_1"] = entry["wall_s"] / base if base else None
+    out["target_wall_s"] = 20 * 60
+    return out
+
+
 def gpu_section(n: int) -> dict:
     """The learner on CUDA where torch sees a device; otherwise a record that says there is none."""
     import torch
@@ -173,7 +204,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("bench/results.json"))
     parser.add_argument("--max-n", type=int, default=1200)
-    parser.add_argument("--only", choices=["learner", "sim-arm", "state"], default=None, help="run one part only")
+    parser.add_argument(
+        "--only", choices=["learner", "sim-arm", "state", "sim-arm-run"], default=None, help="run one part only"
+    )
     args = parser.parse_args()
     results: dict = json.loads(args.out.read_text()) if args.out.exists() else {}
     results["machine"] = {
@@ -181,6 +214,10 @@ def main() -> None:
         "python": platform.python_version(),
         "processor": platform.processor() or platform.machine(),
     }
+    if args.only == "sim-arm-run":
+        results["sim_arm_run"] = sim_arm_run(args.max_n)
+        args.out.write_text(json.dumps(results, indent=2, sort_keys=True))
+        return
     if args.only in (None, "state"):
         results["learner_state"] = {"cpu": learner_state(args.max_n, "cpu"), "gpu": gpu_section(args.max_n)}
         print(json.dumps(results["learner_state"], indent=1))

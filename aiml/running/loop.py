@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -229,9 +229,11 @@ def run_loop(
             commit.commit_row(proposal, outcome, replayed)
         rows = [(p.u, p.target, o, p.parameters) for p, (o, _) in zip(proposals, measured, strict=True)]
         update = learner.tell_batch(rows)
+        kept = [bool(o.settled) or not learner.method.skip_unsettled for o, _ in measured]
         for i, (proposal, (outcome, replayed)) in enumerate(zip(proposals, measured, strict=True)):
             last = i == len(proposals) - 1
-            report = PointReport(first + i + 1, budget, proposal, outcome, update, replayed, last, len(proposals))
+            row_update = replace(update, n=update.n - sum(kept[i + 1 :]))  # the data count at this row
+            report = PointReport(first + i + 1, budget, proposal, outcome, row_update, replayed, last, len(proposals))
             for callback in (commit, *callbacks):
                 callback.on_point(report)
     stopped_early = stop.requested and learner.n_rows < budget

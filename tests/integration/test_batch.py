@@ -57,6 +57,8 @@ def test_a_batch_run_trains_once_per_batch_and_checkpoints_at_batch_ends(tmp_pat
         assert np.all(losses[start:stop] == losses[start]), (start, stop)
     assert losses[4] != losses[5] and losses[7] != losses[8]
     assert checkpoints == [8, 16, 21]  # multiples of snapshot_every and the last: all batch ends
+    # the data count is per row (planar-arm settles every command): 1, 2, ..., 21
+    assert np.array_equal(metrics["n"], np.arange(1, 22)) and np.all(rows["in_data"])
 
 
 def test_same_seed_same_batch_run_and_resume_mid_batch_is_bit_identical(tmp_path, fast_raw):
