@@ -16,11 +16,8 @@ import io
 import pstats
 import time
 
-import numpy as np
 import torch
-
-from aiml.method.learner import ActiveLearner
-from aiml.running.assemble import build, resolve
+from prepared_state import prepared_learner
 
 
 def main() -> None:
@@ -31,24 +28,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     n = args.n
-    raw = {
-        "plant": {"name": "planar-arm"},
-        "run": {"budget": n + 3, "seed": 0},
-        "method": {"beta": 2.0},
-        "forward": {"name": "krr", "length_scale": 0.5, "sigma": 1e-3},
-        "explorer": {"name": "fill-distance"},
-    }
-    resolved = resolve(raw)
-    plugins = build(resolved)
-    learner = ActiveLearner(plugins, resolved.config.method, "cpu")
-    limits = plugins.problem.limits
-    commands = limits.low_array + np.random.default_rng(0).random((n - 1, plugins.problem.m)) * limits.width
-    for u, outcome in zip(commands, plugins.plant.apply_batch(commands), strict=True):
-        plugins.forward.add(u, np.asarray(outcome.x))
-        learner.data_u.append(u)
-        learner.data_x.append(np.asarray(outcome.x))
-    learner.n_rows = len(learner.data_x) + 1
-    learner.refresh_beta()
+    learner, plugins, resolved = prepared_learner(n)
     for _ in range(2):
         proposal = learner.propose()
         learner.tell(proposal.u, proposal.target, plugins.plant.apply(proposal.u))

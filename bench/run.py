@@ -119,28 +119,9 @@ def learner_state(n: int, device: str, repeats: int = 3) -> dict[str, float]:
     of which the median is reported, with the share of the inverse's training in it.
     """
     import torch
+    from prepared_state import prepared_learner
 
-    from aiml.method.learner import ActiveLearner
-    from aiml.running.assemble import build, resolve
-
-    raw = {
-        "plant": {"name": "planar-arm"},
-        "run": {"budget": n + repeats, "seed": 0, "device": device},
-        "method": {"beta": 2.0},
-        "forward": {"name": "krr", "length_scale": 0.5, "sigma": 1e-3},
-        "explorer": {"name": "fill-distance"},
-    }
-    resolved = resolve(raw)
-    plugins = build(resolved)
-    learner = ActiveLearner(plugins, resolved.config.method, device)
-    limits = plugins.problem.limits
-    commands = limits.low_array + np.random.default_rng(0).random((n - 1, plugins.problem.m)) * limits.width
-    for u, outcome in zip(commands, plugins.plant.apply_batch(commands), strict=True):
-        plugins.forward.add(u, np.asarray(outcome.x))
-        learner.data_u.append(u)
-        learner.data_x.append(np.asarray(outcome.x))
-    learner.n_rows = len(learner.data_x) + 1  # past u0: every proposal comes from the explorer
-    learner.refresh_beta()
+    learner, plugins, _ = prepared_learner(n, device, repeats)
     totals, trainings = [], []
     for _ in range(repeats + 1):
         if device.startswith("cuda"):
