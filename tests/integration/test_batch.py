@@ -126,13 +126,13 @@ def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
     from tests.conftest import FAST_SETS
 
     base = [sys.executable, "-m", "aiml.cli.main"]
-    options = ["--budget", "30", "--seed", "5", "--batch", "4", "-q", *FAST_SETS]
+    options = ["--budget", "40", "--seed", "5", "--batch", "4", "-q", *FAST_SETS]
     reference = tmp_path / "reference.h5"
     subprocess.run([*base, "explore", "--out", str(reference), *options], check=True, capture_output=True)
     with RunFile.open(reference) as run:
         ref_rows = run.samples()
     rng = np.random.default_rng(1)
-    for trial in range(2):
+    for trial in range(1):  # tests/integration/test_resume.py kills the q = 1 loop three times
         path = tmp_path / f"killed{trial}.h5"
         proc = subprocess.Popen(
             [*base, "explore", "--out", str(path), *options], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
@@ -140,11 +140,12 @@ def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
         deadline = time.time() + 60
         while time.time() < deadline and not path.exists():
             time.sleep(0.05)
-        time.sleep(float(rng.uniform(0.5, 2.5)))
+        time.sleep(float(rng.uniform(0.5, 1.5)))
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         with RunFile.open(path) as run:
             committed, checkpoint = run.n_rows, max(run.checkpoints(), default=0)
+        assert committed < 40, "the kill came after the run had finished: nothing was tested"
         assert committed - checkpoint <= 4, "more than the batch in flight is uncheckpointed"
         resumed = subprocess.run([*base, "resume", str(path), "-q"], capture_output=True, text=True)
         assert resumed.returncode == 0, resumed.stderr
