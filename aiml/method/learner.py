@@ -4,7 +4,8 @@
 explorer for the next target and the inverse for its command, ``tell()`` adds the outcome,
 re-estimates the reachable set on the integral grid and retrains the inverse (5.81). It
 never touches the plant or the file (:mod:`aiml.running.loop` does): a hardware user can drive
-``propose``/``tell`` by hand.
+``propose``/``tell`` by hand. ``propose_batch(q)`` / ``tell_batch(rows)`` are the same for ``q``
+experiments at a time (``run.batch``, docs/batch-exploration.md): greedy targets, one training.
 
 Bootstrap (thesis 6.1): the first command is the plant's ``u0``; the next
 ``n_noisy - 1`` are ``pi(x*)`` plus antagonistic noise (one part common to both inputs
