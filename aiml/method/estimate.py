@@ -347,11 +347,16 @@ class GridExplorationContext:
         order = np.argsort(-upper, kind="stable")
         best_value, best_index = -np.inf, None
         block = 256
+        known = self.model_cache.setdefault("eps", np.full(len(self.grid), np.nan))  # eps depends on the models
         for start in range(0, len(order), block):
             chunk = order[start : start + block]
             if upper[chunk[0]] <= best_value:
                 break
-            eps = self.estimate(self.grid[idx[chunk]]).eps
+            points = idx[chunk]
+            missing = points[np.isnan(known[points])]  # a batch's later targets reuse its earlier estimates
+            if len(missing):
+                known[missing] = self.estimate(self.grid[missing]).eps
+            eps = known[points]
             value = fill_distance_bound(dist[chunk], eps)
             if require_reachable:
                 value = np.where(eps < self.c, value, -np.inf)

@@ -373,17 +373,19 @@ class ActiveLearner:
     def tell_batch(self, rows: Sequence[tuple[np.ndarray, np.ndarray, Outcome, np.ndarray | None]]) -> Update:
         """Add the outcomes of a batch ``(u, target, outcome, parameters)`` in order, then learn once.
 
-        The forward model and ``beta`` take every row as in :meth:`tell`; ``X~_c`` and the inverse's
-        ``method.epochs`` training steps (5.81) run once, on all of them (``run.batch``).
+        The forward model takes every row as in :meth:`tell` (its refit schedule counts points);
+        ``beta`` (a function of the data), ``X~_c`` and the inverse's ``method.epochs`` training steps
+        (5.81) are computed once, after all of them (``run.batch``).
         """
         start = time.perf_counter()
-        for u, target, outcome, parameters in rows:
-            self._add_row(u, target, outcome, parameters)
+        joined = [self._add_row(u, target, outcome, parameters) for u, target, outcome, parameters in rows]
+        if any(joined):  # beta is a function of the data: calibrated once, after the last new point
+            self.refresh_beta()
         loss = self._learn()
         return Update(len(self.data_x), int(self.last_reachable.sum()), loss, time.perf_counter() - start)
 
-    def _add_row(self, u: np.ndarray, target: np.ndarray, outcome: Outcome, parameters: np.ndarray | None) -> None:
-        """Record one row; a settled outcome (or any, without ``skip_unsettled``) joins the data and refits."""
+    def _add_row(self, u: np.ndarray, target: np.ndarray, outcome: Outcome, parameters: np.ndarray | None) -> bool:
+        """Record one row; a settled outcome (or any, without ``skip_unsettled``) joins the data (True)."""
         self.n_rows += 1
         p = self.default_parameters if parameters is None else np.asarray(parameters, dtype=np.float64).reshape(-1)
         if self.k and p.size != self.k:
@@ -403,7 +405,7 @@ class ActiveLearner:
             self.data_x.append(x)
             if self.k:
                 self.data_p.append(p.copy())
-            self.refresh_beta()
+        return keep
 
     def _learn(self) -> float:
         """Re-estimate ``X~_c`` on the integral grid and train the inverse (5.81); the last loss (NaN: no data)."""
