@@ -3,7 +3,7 @@
 # Resumable: existing run files are resumed (or kept when finished), experiments rerun.
 #   1. GP-classifier reachable set against X_c: planar-arm and sim-arm, 2 seeds x 300 points
 #   2. a 1200-point sim-arm run with the defaults (seed 0) and `aiml experiment hybrid` on it
-#   3. a 500-point co-contraction run and `aiml experiment cocontraction` on it
+#   3. an 800-point co-contraction run and `aiml experiment cocontraction` on it
 set -euo pipefail
 BIN=${BIN:-.venv/bin}
 OUT=${OUT:-docs/results/runs}
@@ -17,6 +17,6 @@ explore_or_resume() {  # FILE BUDGET [explore options...]
 }
 explore_or_resume "$OUT/sim-arm-auto-1200-s0.h5" 1200 --config examples/sim-arm.toml --seed 0
 "$BIN/aiml" experiment hybrid "$OUT/sim-arm-auto-1200-s0.h5" --out docs/results/sim-arm-1200-hybrid --json
-explore_or_resume "$OUT/sim-arm-cocontraction-500-s0.h5" 500 --plant sim-arm --inverse mlp-cocontraction --seed 0
-"$BIN/aiml" experiment cocontraction "$OUT/sim-arm-cocontraction-500-s0.h5" --levels 0,0.05,0.1,0.15,0.2 \
-  --out docs/results/sim-arm-cocontraction-500 --json
+explore_or_resume "$OUT/sim-arm-cocontraction-800-s0.h5" 800 --plant sim-arm --inverse mlp-cocontraction --seed 0
+"$BIN/aiml" experiment cocontraction "$OUT/sim-arm-cocontraction-800-s0.h5" --levels 0,0.05,0.1,0.15,0.2 \
+  --out docs/results/sim-arm-cocontraction-800 --json

@@ -138,6 +138,11 @@ def cocontraction(
         "fraction_rising": float(np.mean(rising)),
         "mean_error_per_level": [float(v) for v in np.nanmean(error.reshape(J, L), axis=0)],
         "mean_u_per_level": [float(v) for v in est.u.reshape(J, L, m).mean(axis=(0, 2))],
+        # per posture and level: the reaching error, its estimate, and the smallest stimulation (the ground
+        # level only changes the command, and so the stiffness, once p exceeds it)
+        "error_per_posture": [[float(v) for v in row] for row in error.reshape(J, L)],
+        "estimate_per_posture": [[float(v) for v in row] for row in est.eps.reshape(J, L)],
+        "min_u_per_posture": [[float(v) for v in row] for row in est.u.reshape(J, L, m).min(axis=2)],
         "settled_fraction": float(np.mean(settled)),
     }
     _store(path, "cocontraction", arrays, {"summary": summary})
