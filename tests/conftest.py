@@ -110,3 +110,22 @@ def sim_arm_run(tmp_path_factory):
     finally:
         session.close()
     return path
+
+
+def explore_then_kill(args: list[str], path: Path, delay: float) -> None:
+    """Start `aiml explore --out PATH ARGS` in a subprocess, wait until its run file exists, then
+    ``delay`` seconds more, and SIGKILL it (the crash the resume tests recover from)."""
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "aiml.cli.main", "explore", "--out", str(path), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 60
+    while time.time() < deadline and not path.exists():
+        time.sleep(0.05)
+    time.sleep(delay)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()

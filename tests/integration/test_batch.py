@@ -117,13 +117,10 @@ def test_the_targets_of_a_batch_spread_out_and_q_1_is_the_plain_proposal(tmp_pat
 
 def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
     """SIGKILL a real `aiml explore --batch 4`; the file resumes to the uninterrupted run's rows."""
-    import os
-    import signal
     import subprocess
     import sys
-    import time
 
-    from tests.conftest import FAST_SETS
+    from tests.conftest import FAST_SETS, explore_then_kill
 
     base = [sys.executable, "-m", "aiml.cli.main"]
     options = ["--budget", "40", "--seed", "5", "--batch", "4", "-q", *FAST_SETS]
@@ -134,15 +131,7 @@ def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
     rng = np.random.default_rng(1)
     for trial in range(1):  # tests/integration/test_resume.py kills the q = 1 loop three times
         path = tmp_path / f"killed{trial}.h5"
-        proc = subprocess.Popen(
-            [*base, "explore", "--out", str(path), *options], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-        )
-        deadline = time.time() + 60
-        while time.time() < deadline and not path.exists():
-            time.sleep(0.05)
-        time.sleep(float(rng.uniform(0.5, 1.5)))
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
+        explore_then_kill(options, path, float(rng.uniform(0.5, 1.5)))
         with RunFile.open(path) as run:
             committed, checkpoint = run.n_rows, max(run.checkpoints(), default=0)
         assert committed < 40, "the kill came after the run had finished: nothing was tested"

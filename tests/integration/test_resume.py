@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -13,7 +12,7 @@ import numpy as np
 
 from aiml.running.session import create, explore, reopen
 from aiml.store.runfile import RunFile
-from tests.conftest import FAST_SETS
+from tests.conftest import FAST_SETS, explore_then_kill
 
 COLUMNS = ("u", "x", "target", "settled", "in_data", "phase")
 
@@ -124,17 +123,7 @@ def test_kill_9_loses_at_most_the_point_in_flight(tmp_path):
     rng = np.random.default_rng(0)
     for trial in range(3):
         path = tmp_path / f"killed{trial}.h5"
-        proc = subprocess.Popen(
-            [*base, "explore", "--budget", "30", "--seed", "5", "-q", "--out", str(path), *sets],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        deadline = time.time() + 60
-        while time.time() < deadline and not path.exists():
-            time.sleep(0.05)
-        time.sleep(float(rng.uniform(0.2, 2.5)))
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
+        explore_then_kill(["--budget", "30", "--seed", "5", "-q", *sets], path, float(rng.uniform(0.2, 2.5)))
         with RunFile.open(path) as run:  # readable after the kill
             committed = run.n_rows
             checkpoint = max(run.checkpoints(), default=0)
