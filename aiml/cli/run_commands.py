@@ -8,6 +8,7 @@ from typing import Annotated, Any
 import typer
 
 from aiml.cli.app import app, plant_overrides, raw_config, stderr_console
+from aiml.cli.signals import quiet_swallowed_terminations
 from aiml.errors import AimlError, Terminated
 
 
@@ -46,21 +47,25 @@ def _loop_with_progress(session: Any, quiet: bool, evaluator: Any = None) -> Any
         if callable(previous_term) and previous_term not in (signal.default_int_handler,):
             with contextlib.suppress(SystemExit, KeyboardInterrupt):
                 previous_term(signum, frame)
+        stop.requested = stop.terminated = True  # holds if the exception below lands where Python ignores it
         raise Terminated
 
     previous = signal.signal(signal.SIGINT, on_sigint)
     previous_term = signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        with Progress(
-            TextColumn("[bold]{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("{task.fields[status]}"),
-            console=console,
-            disable=quiet,
-            transient=False,
-        ) as progress:
+        with (
+            quiet_swallowed_terminations(),
+            Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TextColumn("{task.fields[status]}"),
+                console=console,
+                disable=quiet,
+                transient=False,
+            ) as progress,
+        ):
             run = session.resolved.config.run
             units = session.plugins.problem.x_units
             callbacks: list[Any] = [RichProgress(progress, run.budget, session.learner.n_rows, units)]
@@ -78,6 +83,8 @@ def _loop_with_progress(session: Any, quiet: bool, evaluator: Any = None) -> Any
                 evaluator.on_result = show
                 callbacks.append(evaluator)
             result = explore(session, callbacks, stop)
+        if stop.terminated:  # the handler's exception was swallowed; the loop stopped at the flag instead
+            raise Terminated
     finally:
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)

@@ -15,6 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from aiml.cli.app import app, stderr_console
+from aiml.cli.signals import quiet_swallowed_terminations
 from aiml.errors import Terminated, UsageError
 
 
@@ -38,6 +39,7 @@ class _Signals:
         self.console = console
         self.executor: Any = None
         self.asked = False
+        self.terminated = False
 
     def hold(self, executor: Any) -> None:
         self.executor = executor
@@ -50,6 +52,7 @@ class _Signals:
         self.executor.request_stop()
 
     def on_sigterm(self, signum: int, frame: Any) -> None:
+        self.terminated = True  # the sweep's poll loop checks it if the exception lands where Python ignores it
         raise Terminated
 
 
@@ -93,9 +96,17 @@ def sweep(
     previous_term = signal.signal(signal.SIGTERM, signals.on_sigterm)
     started = time.perf_counter()
     try:
-        outcomes = run_prepared(
-            prepared, executor, workers, scheduler, console=console, quiet=quiet, on_executor=signals.hold
-        )
+        with quiet_swallowed_terminations():
+            outcomes = run_prepared(
+                prepared,
+                executor,
+                workers,
+                scheduler,
+                console=console,
+                quiet=quiet,
+                on_executor=signals.hold,
+                terminated=lambda: signals.terminated,
+            )
     except Terminated:
         console.print("[red]terminated[/] (SIGTERM): the workers were stopped; rerun the same command to continue")
         raise typer.Exit(143) from None

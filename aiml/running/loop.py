@@ -46,9 +46,15 @@ class Callback(Protocol):
 
 @dataclass
 class StopFlag:
-    """Set (e.g. by a SIGINT handler) to finish the current point, save and stop."""
+    """Set (e.g. by a SIGINT handler) to finish the current point, save and stop.
+
+    ``terminated`` records that the request came from SIGTERM. The SIGTERM handler also raises
+    :class:`aiml.errors.Terminated`, but Python ignores an exception raised while a weakref callback or
+    ``__del__`` runs; the flag makes the run stop at the next point even then, and the CLI exits 143.
+    """
 
     requested: bool = False
+    terminated: bool = False
 
 
 @dataclass

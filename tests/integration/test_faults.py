@@ -138,3 +138,37 @@ def test_any_hdf5_reader_can_read_a_running_run_and_a_second_writer_is_refused(t
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=120)
+
+
+def test_a_sigterm_whose_exception_python_swallows_still_stops_the_run_and_exits_143(tmp_path, monkeypatch, capsys):
+    """CI once saw SIGTERM arrive while a weakref callback ran: Python printed "Exception ignored" and
+    the run went on to its budget with exit 0. Reproduced deterministically: the installed SIGTERM
+    handler is called from inside a weakref callback at the third point."""
+    import weakref
+
+    from aiml.cli.main import invoke
+    from aiml.running.callbacks import RichProgress
+
+    original = RichProgress.on_point
+
+    def on_point(self, report):
+        original(self, report)
+        if report.n_rows == 3:
+            handler = signal.getsignal(signal.SIGTERM)
+
+            class Resource:
+                pass
+
+            resource = Resource()
+            keep = weakref.ref(resource, lambda _: handler(signal.SIGTERM, None))
+            del resource  # the callback runs here and its Terminated is swallowed
+            assert keep() is None
+
+    monkeypatch.setattr(RichProgress, "on_point", on_point)
+    path = tmp_path / "run.h5"
+    code = invoke(["explore", "--budget", "50", "-q", "--out", str(path), *FAST_SETS])
+    err = capsys.readouterr().err
+    assert code == 143, err
+    assert "terminated" in err and "Exception ignored" not in err
+    with RunFile.open(path) as run:
+        assert run.status == "interrupted" and run.n_rows == 3  # stopped before the next point

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from aiml.errors import UsageError
+from aiml.errors import Terminated, UsageError
 from aiml.running.sweep.plan import SweepFolder, plan_tasks, rows_of, state_of, write_layout
 from aiml.running.sweep.progress import SweepProgress
 from aiml.running.sweep.spec import SweepSpec, load_spec
@@ -105,12 +105,15 @@ def run_prepared(
     console: Any = None,
     quiet: bool = True,
     on_executor: Callable[[Executor], None] | None = None,
+    terminated: Callable[[], bool] | None = None,
 ) -> list[RunOutcome]:
     """Write the folder's spec copy and index, skip finished runs, run the others; one outcome per run.
 
     ``on_executor`` is called with the executor once it runs (the CLI keeps it to stop or abort it
     on Ctrl-C / SIGTERM). Anything raised while the runs execute (a second Ctrl-C) kills the
-    executor's workers first (see :meth:`Executor.abort`) and is raised again.
+    executor's workers first (see :meth:`Executor.abort`) and is raised again. ``terminated`` is
+    asked after every poll: true (a SIGTERM whose exception Python swallowed in a weakref callback)
+    ends the sweep the same way, with :class:`aiml.errors.Terminated`.
     """
     if console is None:
         from rich.console import Console
@@ -141,6 +144,8 @@ def run_prepared(
                 runner.start(todo)
                 while len(outcomes) < len(todo):
                     events, ended = runner.poll(POLL_S)
+                    if terminated is not None and terminated():
+                        raise Terminated
                     for event in events:
                         display.on_event(event)
                     for outcome in ended:
