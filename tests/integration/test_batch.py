@@ -120,7 +120,7 @@ def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
     import subprocess
     import sys
 
-    from tests.conftest import FAST_SETS, explore_then_kill
+    from tests.conftest import FAST_SETS, explore_then_kill, run_cli_in_process
 
     base = [sys.executable, "-m", "aiml.cli.main"]
     options = ["--budget", "40", "--seed", "5", "--batch", "4", "-q", *FAST_SETS]
@@ -136,7 +136,7 @@ def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
             committed, checkpoint = run.n_rows, max(run.checkpoints(), default=0)
         assert committed < 40, "the kill came after the run had finished: nothing was tested"
         assert committed - checkpoint <= 4, "more than the batch in flight is uncheckpointed"
-        resumed = subprocess.run([*base, "resume", str(path), "-q"], capture_output=True, text=True)
+        resumed = run_cli_in_process("resume", str(path), "-q")  # the CLI's own entry, in this process
         assert resumed.returncode == 0, resumed.stderr
         with RunFile.open(path) as run:
             rows = run.samples()

@@ -140,9 +140,11 @@ def test_malformed_toml(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[method\nc = 0.1\n")
     out = tmp_path / "run.h5"
-    _assert_clean_failure(run_cli("explore", "--config", str(bad), "--out", str(out), cwd=tmp_path), "not valid TOML")
+    _assert_clean_failure(
+        run_cli_in_process("explore", "--config", str(bad), "--out", str(out), cwd=tmp_path), "not valid TOML"
+    )
     assert not out.exists()
-    _assert_clean_failure(run_cli("config", "validate", str(bad)), "not valid TOML")
+    _assert_clean_failure(run_cli_in_process("config", "validate", str(bad)), "not valid TOML")
 
 
 def test_missing_run_file(tmp_path):
@@ -158,14 +160,14 @@ def test_newer_or_foreign_run_file(short_run, tmp_path):
     newer.write_bytes(src.read_bytes())
     with h5py.File(newer, "r+") as f:
         f.attrs["schema_version"] = 99
-    _assert_clean_failure(run_cli("evaluate", str(newer)), "schema version 99", "upgrade aiml")
+    _assert_clean_failure(run_cli_in_process("evaluate", str(newer)), "schema version 99", "upgrade aiml")
     foreign = tmp_path / "foreign.h5"
     with h5py.File(foreign, "w") as f:
         f["x"] = 1
-    _assert_clean_failure(run_cli("evaluate", str(foreign)), "not an aiml run file")
+    _assert_clean_failure(run_cli_in_process("evaluate", str(foreign)), "not an aiml run file")
     garbage = tmp_path / "garbage.h5"
     garbage.write_text("not hdf5")
-    _assert_clean_failure(run_cli("evaluate", str(garbage)), "not a readable HDF5 file")
+    _assert_clean_failure(run_cli_in_process("evaluate", str(garbage)), "not a readable HDF5 file")
 
 
 def test_run_file_with_garbage_attributes(short_run, tmp_path):
@@ -180,8 +182,8 @@ def test_run_file_with_garbage_attributes(short_run, tmp_path):
         broken.write_bytes(src.read_bytes())
         with h5py.File(broken, "r+") as f:
             f.attrs[attribute] = value
-        _assert_clean_failure(run_cli("evaluate", str(broken)), needle)
-        _assert_clean_failure(run_cli("resume", str(broken)), needle)
+        _assert_clean_failure(run_cli_in_process("evaluate", str(broken)), needle)
+        _assert_clean_failure(run_cli_in_process("resume", str(broken)), needle)
 
 
 def test_a_truncated_run_file_is_called_truncated_not_locked(short_run, tmp_path):
@@ -189,7 +191,7 @@ def test_a_truncated_run_file_is_called_truncated_not_locked(short_run, tmp_path
     src = cwd / proc.stdout.strip().splitlines()[-1]
     cut = tmp_path / "cut.h5"
     cut.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
-    failure = run_cli("evaluate", str(cut))
+    failure = run_cli_in_process("evaluate", str(cut))
     _assert_clean_failure(failure, "truncated or damaged")
     assert "another process" not in failure.stderr
 
@@ -211,13 +213,13 @@ def test_targets_files_that_hold_no_positions(short_run, tmp_path, content, need
     else:
         path = tmp_path / "targets.npy"
         np.save(path, content)
-    _assert_clean_failure(run_cli("evaluate", "--targets", str(path), cwd=cwd), needle)
+    _assert_clean_failure(run_cli_in_process("evaluate", "--targets", str(path), cwd=cwd), needle)
 
 
 def test_resume_to_a_budget_below_the_rows_is_refused_and_changes_nothing(short_run):
     cwd, proc = short_run
     path = cwd / proc.stdout.strip().splitlines()[-1]
-    _assert_clean_failure(run_cli("resume", str(path), "--budget", "5", cwd=cwd), "below the 12 points")
+    _assert_clean_failure(run_cli_in_process("resume", str(path), "--budget", "5", cwd=cwd), "below the 12 points")
     with h5py.File(path, "r") as f:
         assert json.loads(f.attrs["config"])["run"]["budget"] == 12
 
@@ -236,7 +238,7 @@ def test_a_stored_run_takes_only_connection_options(short_run, command, assignme
     path = cwd / proc.stdout.strip().splitlines()[-1]
     with h5py.File(path, "r") as f:
         before = f.attrs["config"]
-    _assert_clean_failure(run_cli(command, str(path), "--set", assignment, cwd=cwd), needle)
+    _assert_clean_failure(run_cli_in_process(command, str(path), "--set", assignment, cwd=cwd), needle)
     with h5py.File(path, "r") as f:
         assert f.attrs["config"] == before
 
@@ -246,7 +248,7 @@ def test_report_on_refused_input_leaves_no_folder(short_run, tmp_path):
     path = cwd / proc.stdout.strip().splitlines()[-1]
     folder = tmp_path / "report"
     _assert_clean_failure(
-        run_cli("report", str(path), "--targets", "grid999", "--out", str(folder), cwd=cwd), "grid999"
+        run_cli_in_process("report", str(path), "--targets", "grid999", "--out", str(folder), cwd=cwd), "grid999"
     )
     assert not folder.exists()
 
@@ -255,14 +257,16 @@ def test_targets_file_of_the_wrong_shape(short_run, tmp_path):
     cwd, _ = short_run
     bad = tmp_path / "t.csv"
     np.savetxt(bad, np.zeros((4, 3)), delimiter=",")
-    _assert_clean_failure(run_cli("evaluate", "--targets", str(bad), cwd=cwd), "expected an array of shape (K, 2)")
-    _assert_clean_failure(run_cli("evaluate", "--targets", "grid999", cwd=cwd), "grid137")
+    _assert_clean_failure(
+        run_cli_in_process("evaluate", "--targets", str(bad), cwd=cwd), "expected an array of shape (K, 2)"
+    )
+    _assert_clean_failure(run_cli_in_process("evaluate", "--targets", "grid999", cwd=cwd), "grid137")
 
 
 def test_existing_out_is_refused(short_run):
     cwd, proc = short_run
     existing = proc.stdout.strip().splitlines()[-1]
-    _assert_clean_failure(run_cli("explore", "--out", existing, "-q", cwd=cwd), "already exists")
+    _assert_clean_failure(run_cli_in_process("explore", "--out", existing, "-q", cwd=cwd), "already exists")
 
 
 def test_plants_probe_reports_timing_and_norms():
@@ -281,7 +285,7 @@ def test_evaluate_defaults_to_the_runs_own_targets(tmp_path):
     targets = tmp_path / "mine.csv"
     np.savetxt(targets, [[0.3, 0.3], [0.4, 0.2], [0.2, 0.5]], delimiter=",")
     out = tmp_path / "run.h5"
-    proc = run_cli(
+    proc = run_cli_in_process(
         "explore",
         "--plant",
         "planar-arm",
@@ -300,7 +304,7 @@ def test_evaluate_defaults_to_the_runs_own_targets(tmp_path):
     assert evaluated.returncode == 0, evaluated.stderr
     summary = json.loads(evaluated.stdout)
     assert summary["targets"] == "mine" and summary["n_targets"] == 3
-    summarized = run_cli("summarize", str(out), "--json", cwd=tmp_path)
+    summarized = run_cli_in_process("summarize", str(out), "--json", cwd=tmp_path)
     assert summarized.returncode == 0, summarized.stderr
     assert json.loads(summarized.stdout)["targets"] == "mine"
 
@@ -309,7 +313,7 @@ def test_config_validate_without_a_file_and_from_stdin(tmp_path):
     import subprocess
     import sys
 
-    proc = run_cli("config", "validate", "--plant", "sim-arm", "--json")
+    proc = run_cli_in_process("config", "validate", "--plant", "sim-arm", "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["plant"]["name"] == "sim-arm"
     piped = subprocess.run(
@@ -323,6 +327,6 @@ def test_config_validate_without_a_file_and_from_stdin(tmp_path):
 
 
 def test_plugins_show_lists_a_plants_method_defaults():
-    proc = run_cli("plugins", "show", "sim-arm", "--json")
+    proc = run_cli_in_process("plugins", "show", "sim-arm", "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["method_defaults"]["method"]["c"] == 0.02

@@ -10,7 +10,7 @@ import pytest
 
 from aiml.analysis.experiments import run_experiment
 from aiml.store.runfile import RunFile
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_cli_in_process
 
 
 @pytest.fixture
@@ -109,9 +109,9 @@ def test_reachable_forward_sweeps_u_and_stays_within_c_of_the_true_set(run, tmp_
 
 
 def test_unknown_experiment_and_bad_stage_are_usage_errors(run):
-    proc = run_cli("experiment", "nothing", str(run))
+    proc = run_cli_in_process("experiment", "nothing", str(run))
     assert proc.returncode == 2 and "out-of-center" in proc.stderr
-    proc = run_cli("experiment", "out-of-center", str(run), "--at", "15")
+    proc = run_cli_in_process("experiment", "out-of-center", str(run), "--at", "15")
     assert proc.returncode == 2 and "kept" in proc.stderr
 
 

@@ -10,7 +10,7 @@ from aiml.running.assemble import resolve
 from aiml.running.curve import EvaluateEvery, read_curve
 from aiml.running.session import create, explore, reopen
 from aiml.store.runfile import RunFile
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_cli_in_process
 
 COLUMNS = ("u", "x", "target", "settled", "in_data", "phase")
 
@@ -91,7 +91,7 @@ def test_cli_eval_every_maps_to_the_config_and_prints_the_curve(tmp_path):
 
 
 def test_eval_every_with_unknown_targets_is_a_usage_error(tmp_path):
-    proc = run_cli(
+    proc = run_cli_in_process(
         "explore",
         "--plant",
         "planar-arm",
@@ -147,7 +147,7 @@ def test_summarize_gives_mean_and_std_over_seeds(tmp_path, fast_raw):
 def test_summarize_refuses_runs_without_evaluations(tmp_path, fast_raw):
     fast_raw["run"]["budget"] = 4
     _explore(fast_raw, tmp_path / "bare.h5")
-    proc = run_cli("summarize", str(tmp_path / "bare.h5"))
+    proc = run_cli_in_process("summarize", str(tmp_path / "bare.h5"))
     assert proc.returncode == 2 and "aiml evaluate" in proc.stderr
-    proc = run_cli("summarize", str(tmp_path / "none*.h5"))
+    proc = run_cli_in_process("summarize", str(tmp_path / "none*.h5"))
     assert proc.returncode == 2 and "no run file matches" in proc.stderr

@@ -13,7 +13,7 @@ import pytest
 
 from aiml.analysis.report.html import CAPTIONS
 from aiml.store.runfile import RunFile
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_cli_in_process
 
 SHORT_SIM_ARM = [
     "--set",
@@ -84,7 +84,7 @@ def test_summary_and_stored_evaluations(report):
 
 
 def test_report_of_a_missing_run_file_is_a_usage_error(tmp_path):
-    proc = run_cli("report", str(tmp_path / "nothing.h5"))
+    proc = run_cli_in_process("report", str(tmp_path / "nothing.h5"))
     assert proc.returncode == 2 and "does not exist" in proc.stderr
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from aiml.running.session import create, explore, reopen
 from aiml.store.runfile import RunFile
-from tests.conftest import FAST_SETS, explore_then_kill
+from tests.conftest import FAST_SETS, explore_then_kill, run_cli_in_process
 
 COLUMNS = ("u", "x", "target", "settled", "in_data", "phase")
 
@@ -128,7 +128,7 @@ def test_kill_9_loses_at_most_the_point_in_flight(tmp_path):
             committed = run.n_rows
             checkpoint = max(run.checkpoints(), default=0)
         assert committed - checkpoint <= 1, "more than the point in flight is uncheckpointed"
-        resumed = subprocess.run([*base, "resume", str(path), "-q"], capture_output=True, text=True)
+        resumed = run_cli_in_process("resume", str(path), "-q")  # the CLI's own entry, in this process
         assert resumed.returncode == 0, resumed.stderr
         rows, _ = _rows(path)
         assert len(rows["u"]) == 30

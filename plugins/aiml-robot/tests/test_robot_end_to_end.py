@@ -2,7 +2,8 @@
 `aiml evaluate` on 20 joint-angle targets; the run file holds the link counters.
 
 The emulator runs in lockstep (simulated time advanced by the plant's reads) and the host waits up
-to 0.5 s for a reply, so CPU load slows the test down but does not change what it measures.
+to 0.25 s for a reply, 7 times, so CPU load slows the test down but does not change what it measures
+(a dropped reply costs one timeout: with 1 % drops about 90 of them, the largest part of the test's time).
 """
 
 from __future__ import annotations
@@ -16,7 +17,10 @@ import time
 import numpy as np
 import pytest
 
-CONNECTION = ["--set", "plant.time_scale=1000", "--set", "plant.reply_timeout_s=0.5"]
+CONNECTION = ["--set", "plant.time_scale=1000", "--set", "plant.reply_timeout_s=0.25", "--set", "plant.retries=6"]
+#: small learner grids: this test is about the link and the files, not the method (60 points with the
+#: robot's own n_noisy = 50 took 80 s of learner time); the robot's preset is tested in test_robot_plant.
+SMALL_LEARNER = ["--set", "method.n_noisy=5", "--set", "method.integral_grid=15", "--set", "method.explore_grid=40"]
 
 
 def _aiml(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
@@ -61,6 +65,7 @@ def test_explore_and_evaluate_the_emulated_robot_over_a_pty(emulator, tmp_path):
         "--set",
         f"plant.port={emulator}",
         *CONNECTION,
+        *SMALL_LEARNER,
         "--budget",
         "60",
         "--out",
@@ -78,7 +83,8 @@ def test_explore_and_evaluate_the_emulated_robot_over_a_pty(emulator, tmp_path):
     assert len(samples["u"]) == 60 and samples["settled"].mean() > 0.9
     assert counters["plant_points"] >= 60 and counters["frames_sent"] > 60  # the link counters are kept
     assert counters["link_errors"] == 0 and counters["reconnects"] == 0
-    assert config["method"]["n_noisy"] == 50 and config["method"]["beta_explore"] == 1.0  # the thesis's robot
+    assert config["method"]["n_noisy"] == 5  # the --set reached the run file's resolved config ...
+    assert config["method"]["beta_explore"] == 1.0  # ... over the robot's own preset (the thesis's robot)
     # 20 targets that the robot surely reaches: postures of the data, spread by farthest-point sampling
     x = samples["x"][samples["in_data"]]
     chosen = [int(np.argmin(np.linalg.norm(x - np.median(x, axis=0), axis=1)))]
