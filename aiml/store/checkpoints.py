@@ -19,6 +19,8 @@ import numpy as np
 
 CHECKPOINTS = "checkpoints"
 TMP_PREFIX = ".tmp-"
+#: a checkpoints group with entries that HDF5 can neither delete nor move is set aside under this prefix
+DAMAGED_PREFIX = ".damaged-"
 
 
 log = logging.getLogger("aiml")
@@ -43,13 +45,41 @@ class CheckpointStore:
     _checkpoint_bytes: int  # bytes of the latest checkpoint written (for the free-space reserve)
 
     def _remove_stale_temporaries(self) -> None:
+        """Delete temporary and incomplete checkpoint entries (on opening for writing).
+
+        An entry whose object a kill mid-flush left unreadable cannot be deleted (HDF5 reads an
+        object's header to unlink it: "bad object header version number") nor moved; then the whole
+        ``/checkpoints`` group is set aside as ``/.damaged-checkpoints-<k>`` and a new one is made
+        from copies of the readable, complete checkpoints (their bytes, a few MB, are written again;
+        those of the old group are lost, not freed).
+        """
         group = self.h5[CHECKPOINTS]
+        undeletable = False
         for name in [k for k in group if k.startswith(TMP_PREFIX) or not _is_complete(group, k)]:
             try:
                 del group[name]
-            except (KeyError, OSError):  # a link whose object a kill left unreachable: nothing to free
-                log.warning("run file: could not remove the damaged checkpoint entry %r", name)
+            except (KeyError, OSError, ValueError):
+                undeletable = True
+        if undeletable:
+            self._rebuild_checkpoints()
         self.h5.flush()
+
+    def _rebuild_checkpoints(self) -> None:
+        old_name = next(
+            f"{DAMAGED_PREFIX}{CHECKPOINTS}-{k}"
+            for k in range(1000)
+            if f"{DAMAGED_PREFIX}{CHECKPOINTS}-{k}" not in self.h5
+        )
+        self.h5.move(CHECKPOINTS, old_name)
+        old, new = self.h5[old_name], self.h5.create_group(CHECKPOINTS)
+        readable = [k for k in old if not k.startswith(TMP_PREFIX) and _is_complete(old, k)]
+        for name in readable:
+            old.copy(old[name], new, name=name)
+        log.warning(
+            "run file: damaged checkpoint entries set aside with %r; %d readable checkpoints kept",
+            old_name,
+            len(readable),
+        )
 
     def checkpoints(self) -> list[int]:
         """Numbers of data rows of every complete, readable checkpoint, ascending.

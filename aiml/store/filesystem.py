@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+import re
 import struct
 from pathlib import Path
 
@@ -99,6 +100,38 @@ def open_reader(path: Path) -> h5py.File:
         if "flag values don't match" not in str(exc):
             raise
         return h5py.File(path, "r")
+
+
+_TRUNCATED = re.compile(r"truncated file: eof = (\d+).*stored_eof = (\d+)")
+
+
+def missing_tail(exc: OSError) -> int | None:
+    """The size HDF5 expected of a file it refused as truncated (``stored_eof``), else ``None``.
+
+    A kill while HDF5 flushes can land after the superblock (which records the new end of file)
+    was written and before the blocks at the end were: the file is then shorter than its
+    superblock says and HDF5 refuses to open it, although every earlier flush is intact. Measured
+    here: 3 of 460 SIGKILLs of a writer that does nothing but aiml's row and checkpoint writes.
+    """
+    match = _TRUNCATED.search(str(exc))
+    if match is None or int(match.group(2)) <= int(match.group(1)):
+        return None
+    return int(match.group(2))
+
+
+def extend_to(fd: int, size: int) -> bool:
+    """Extend the file of descriptor ``fd`` (the writer's lock) with zeros to ``size`` bytes.
+
+    The repair of a file cut short by a kill mid-flush (:func:`missing_tail`): the blocks of the
+    interrupted flush read as zeros, so what that flush was writing (a checkpoint in progress) is
+    unreadable and is skipped or deleted as incomplete; rows and checkpoints of earlier flushes
+    read as before. Never shrinks; ``False`` if the file already has that size.
+    """
+    if os.fstat(fd).st_size >= size:
+        return False
+    os.ftruncate(fd, size)
+    os.fsync(fd)
+    return True
 
 
 def fsync_path(path: Path) -> None:

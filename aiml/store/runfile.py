@@ -5,8 +5,11 @@ followed by ``flush()``, and the committed row count (root attribute of the grou
 written last, so a kill loses at most the row in flight. Checkpoints are never written in
 place: a new group ``/checkpoints/.tmp-<n>`` is filled, flushed, moved to
 ``/checkpoints/<n>`` and only then marked ``complete``; stale temporaries are removed on
-open. Free space is tracked persistently (``fs_persist``) so deleting old checkpoints
-keeps the file small across resumes. Nothing is pickled: states are arrays and JSON.
+open. A kill mid-flush can leave the file shorter than its superblock records; opening it
+extends it back (:meth:`RunFile._repair_cut_short`). HDF5's default file-space strategy is
+used: persistent free-space tracking (``fs_persist``, in files created before 2026-12-20)
+adds a superblock message that such a kill could leave undecodable ("invalid file
+space strategy", seen once in a killed Dask sweep). Nothing is pickled: states are arrays and JSON.
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ class RunFile(CheckpointStore, ResultGroups):
         self.path = path
         self._lock_fd = lock_fd  # the writer's POSIX lock on the file (None for readers)
         self._checkpoint_bytes = 0
+        self.repaired = False  # set by open(): the file was cut short by a kill mid-flush and extended
 
     # ------------------------------------------------------------------ open/create
     @classmethod
@@ -81,7 +85,7 @@ class RunFile(CheckpointStore, ResultGroups):
         tmp = p.with_name(f".{p.name}.creating-{os.getpid()}")
         try:
             try:
-                with h5py.File(tmp, "w", fs_strategy="fsm", fs_persist=True, fs_threshold=1, locking=False) as h5:
+                with h5py.File(tmp, "w", locking=False) as h5:  # HDF5's default file-space strategy: see _layout
                     cls._layout(h5, config, meta, m, d)
             except OSError as exc:
                 if exc.errno == errno.ENOSPC or "No space left" in str(exc):
@@ -132,8 +136,15 @@ class RunFile(CheckpointStore, ResultGroups):
         if not p.is_file():
             raise RunFileError(f"run file {str(p)!r} does not exist")
         lock_fd = cls._lock_for_writing(p) if writable else None
+        repaired = False
         try:
-            h5 = h5py.File(p, "r+", locking=False) if writable else cls._open_reader(p)
+            try:
+                h5 = h5py.File(p, "r+", locking=False) if writable else cls._open_reader(p)
+            except OSError as exc:
+                if not cls._repair_cut_short(p, exc, lock_fd):
+                    raise
+                repaired = True
+                h5 = h5py.File(p, "r+", locking=False) if writable else cls._open_reader(p)
         except OSError as exc:
             cls._unlock(lock_fd)
             raise RunFileError(
@@ -146,9 +157,32 @@ class RunFile(CheckpointStore, ResultGroups):
             cls._unlock(lock_fd)
             raise
         run = cls(h5, p, lock_fd)
+        run.repaired = repaired
         if writable:
             run._remove_stale_temporaries()
         return run
+
+    @classmethod
+    def _repair_cut_short(cls, p: Path, exc: OSError, lock_fd: int | None) -> bool:
+        """Extend a file that a kill mid-flush left shorter than its superblock says; whether it did.
+
+        Only under the writer's lock: a writer's own ``lock_fd``, or, for a reader, the lock taken
+        for the repair alone. A file that another process is writing is never touched (its
+        "truncation" is a flush in progress, which a reader meets as a transient error).
+        """
+        size = filesystem.missing_tail(exc)
+        if size is None:
+            return False
+        if lock_fd is not None:
+            return filesystem.extend_to(lock_fd, size)
+        try:
+            fd = cls._lock_for_writing(p)
+        except (RunFileError, OSError):
+            return False  # being written, or not ours to write: leave it
+        try:
+            return filesystem.extend_to(fd, size)
+        finally:
+            cls._unlock(fd)
 
     @staticmethod
     def _check_schema(h5: h5py.File, p: Path) -> None:

@@ -148,9 +148,9 @@ def test_malformed_toml(tmp_path):
 
 
 def test_missing_run_file(tmp_path):
-    _assert_clean_failure(run_cli("evaluate", str(tmp_path / "none.h5")), "does not exist")
-    _assert_clean_failure(run_cli("resume", str(tmp_path / "none.h5")), "does not exist")
-    _assert_clean_failure(run_cli("evaluate", cwd=tmp_path), "no run file given")
+    _assert_clean_failure(run_cli("evaluate", str(tmp_path / "none.h5")), "does not exist")  # a real process
+    _assert_clean_failure(run_cli_in_process("resume", str(tmp_path / "none.h5")), "does not exist")
+    _assert_clean_failure(run_cli_in_process("evaluate", cwd=tmp_path), "no run file given")
 
 
 def test_newer_or_foreign_run_file(short_run, tmp_path):

@@ -172,3 +172,39 @@ def test_a_sigterm_whose_exception_python_swallows_still_stops_the_run_and_exits
     assert "terminated" in err and "Exception ignored" not in err
     with RunFile.open(path) as run:
         assert run.status == "interrupted" and run.n_rows == 3  # stopped before the next point
+
+
+def test_a_file_cut_short_by_a_kill_mid_flush_is_extended_and_resumes_to_the_uninterrupted_run(tmp_path, fast_raw):
+    """A SIGKILL while HDF5 flushes can leave the file shorter than its superblock records ("truncated
+    file: eof = ... stored_eof = ...", 3 of 460 kills of a writer that only writes). Made here on
+    purpose: the blocks of a checkpoint's flush are cut off after the superblock was written."""
+    from tests.conftest import run_cli_in_process
+
+    raw = {**fast_raw, "run": {**fast_raw["run"], "budget": 8, "snapshot_every": 4}}
+    path = tmp_path / "cut.h5"
+    session = create(resolve(raw), path)
+    try:
+        explore(session)
+    finally:
+        session.close()
+    before = path.stat().st_size
+    with RunFile.open(path, writable=True) as run:  # the flush that the kill interrupts: checkpoint 8 again
+        states, extra = run.read_checkpoint(8)
+        run.write_checkpoint(8, states, extra, keep={4, 8})
+    assert path.stat().st_size > before, "the flush wrote nothing past the old end: no cut to make"
+    os.truncate(path, before)
+    with pytest.raises(OSError, match="truncated file"):  # what every HDF5 reader meets
+        h5py.File(path, "r", locking=False)
+    with RunFile.open(path) as run:  # a reader (no writer holds the lock) extends it and reads on
+        assert run.repaired and run.n_rows == 8 and 4 in run.checkpoints()
+    resumed = run_cli_in_process("resume", str(path), "--budget", "12", "-q")
+    assert resumed.returncode == 0, resumed.stderr
+    reference = tmp_path / "reference.h5"
+    session = create(resolve({**raw, "run": {**raw["run"], "budget": 12}}), reference)
+    try:
+        explore(session)
+    finally:
+        session.close()
+    with RunFile.open(path) as a, RunFile.open(reference) as b:
+        assert a.n_rows == 12 and np.array_equal(a.samples()["u"], b.samples()["u"])
+        assert np.array_equal(a.samples()["x"], b.samples()["x"])
