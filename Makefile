@@ -23,8 +23,13 @@ quickstart: install
 
 # The README's second command: the default test suite (slow tests excluded). Headless Chromium (Debian's
 # `chromium`) renders the report page in one test; without it that test is skipped with a message.
+# pytest-xdist runs it on TEST_WORKERS processes with one torch thread each (--dist loadgroup keeps a
+# module with an expensive module-scoped fixture on one worker): 434 s instead of 739 s serially on
+# this 2-core machine. TEST_WORKERS=0 runs it in this process.
+TEST_WORKERS ?= 2
 test: install
-	$(BIN)/python -m pytest -q tests plugins/aiml-std/tests plugins/aiml-robot/tests examples/aiml-example-plugin/tests
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup \
+		tests plugins/aiml-std/tests plugins/aiml-robot/tests examples/aiml-example-plugin/tests
 
 # Optional: headless Chromium (Debian's `chromium`) for the one test that renders the report page;
 # without it that test is skipped with a message. `make test` never installs system packages.

@@ -180,11 +180,6 @@ def resume(
     from aiml.running.session import reopen
 
     session = reopen(run_file, writable=True, budget=budget, plant_overrides=plant_overrides(set_))
-    if session.store.repaired:
-        stderr_console().print(
-            "[yellow]the run file was cut short by a kill during a write; extended, resuming from its last "
-            "complete checkpoint[/]"
-        )
     try:
         result = _loop_with_progress(session, quiet, _evaluator(session))
     finally:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import h5py
@@ -42,6 +42,7 @@ class CheckpointStore:
     """The checkpoints of a run file (a mixin of :class:`~aiml.store.runfile.RunFile`, which sets ``h5``)."""
 
     h5: h5py.File
+    _flush: Callable[[], None]  # RunFile._flush: h5.flush() with the writer's headroom kept
     _checkpoint_bytes: int  # bytes of the latest checkpoint written (for the free-space reserve)
 
     def _remove_stale_temporaries(self) -> None:
@@ -62,7 +63,7 @@ class CheckpointStore:
                 undeletable = True
         if undeletable:
             self._rebuild_checkpoints()
-        self.h5.flush()
+        self._flush()
 
     def _rebuild_checkpoints(self) -> None:
         old_name = next(
@@ -114,18 +115,18 @@ class CheckpointStore:
         self._checkpoint_bytes = size
         g.attrs["n"] = n
         g.attrs["extra"] = json.dumps(extra, sort_keys=True)
-        self.h5.flush()
+        self._flush()
         final = _ckpt_name(n)
         if final in group:
             del group[final]
         group.move(tmp, final)
         group[final].attrs["complete"] = True
-        self.h5.flush()
+        self._flush()
         if keep is not None:
             for old in self.checkpoints():
                 if old != n and old not in keep:
                     del group[_ckpt_name(old)]
-            self.h5.flush()
+            self._flush()
 
     def read_checkpoint(self, n: int) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, Any]]:
         g = self.h5[CHECKPOINTS][_ckpt_name(n)]

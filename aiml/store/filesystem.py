@@ -12,7 +12,6 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
-import re
 import struct
 from pathlib import Path
 
@@ -102,36 +101,30 @@ def open_reader(path: Path) -> h5py.File:
         return h5py.File(path, "r")
 
 
-_TRUNCATED = re.compile(r"truncated file: eof = (\d+).*stored_eof = (\d+)")
+#: bytes the writer keeps allocated past HDF5's end of allocation (sparse zeros; see :func:`keep_headroom`)
+HEADROOM = 8 << 20
 
 
-def missing_tail(exc: OSError) -> int | None:
-    """The size HDF5 expected of a file it refused as truncated (``stored_eof``), else ``None``.
+def keep_headroom(fd: int, end_of_allocation: int) -> None:
+    """Keep the file of ``fd`` (the writer's) at least :data:`HEADROOM` bytes past ``end_of_allocation``.
 
-    A kill while HDF5 flushes can land after the superblock (which records the new end of file)
-    was written and before the blocks at the end were: the file is then shorter than its
-    superblock says and HDF5 refuses to open it, although every earlier flush is intact. Measured
-    here: 3 of 460 SIGKILLs of a writer that does nothing but aiml's row and checkpoint writes.
+    Called before every flush. HDF5 writes the superblock, with the new end of allocation, before
+    the last blocks of a flush; a kill between the two leaves a file shorter than its superblock
+    says, which every HDF5 reader refuses ("truncated file: eof = ..., stored_eof = ..."), although
+    all earlier flushes are intact (measured: 3 of 460 SIGKILLs of a writer doing only aiml's row
+    and checkpoint writes). With the file already longer than any end the flush can record, the
+    blocks the kill cut off read as zeros: the checkpoint they belonged to is incomplete and is
+    dropped on the next open, everything else reads as before. The headroom is a sparse hole on
+    common file systems (no disk blocks) and is cut off again at close (:func:`drop_headroom`).
     """
-    match = _TRUNCATED.search(str(exc))
-    if match is None or int(match.group(2)) <= int(match.group(1)):
-        return None
-    return int(match.group(2))
+    if os.fstat(fd).st_size < end_of_allocation + HEADROOM // 2:
+        os.ftruncate(fd, end_of_allocation + HEADROOM)
 
 
-def extend_to(fd: int, size: int) -> bool:
-    """Extend the file of descriptor ``fd`` (the writer's lock) with zeros to ``size`` bytes.
-
-    The repair of a file cut short by a kill mid-flush (:func:`missing_tail`): the blocks of the
-    interrupted flush read as zeros, so what that flush was writing (a checkpoint in progress) is
-    unreadable and is skipped or deleted as incomplete; rows and checkpoints of earlier flushes
-    read as before. Never shrinks; ``False`` if the file already has that size.
-    """
-    if os.fstat(fd).st_size >= size:
-        return False
-    os.ftruncate(fd, size)
-    os.fsync(fd)
-    return True
+def drop_headroom(fd: int, end_of_allocation: int) -> None:
+    """Cut the file of ``fd`` back to HDF5's ``end_of_allocation`` (before a clean close)."""
+    if os.fstat(fd).st_size > end_of_allocation:
+        os.ftruncate(fd, end_of_allocation)
 
 
 def fsync_path(path: Path) -> None:

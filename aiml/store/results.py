@@ -9,7 +9,7 @@ rows and checkpoints so that reading and writing results is in one place.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import h5py
@@ -22,6 +22,7 @@ class ResultGroups:
     """The evaluations and experiments of a run file (a mixin of :class:`~aiml.store.runfile.RunFile`)."""
 
     h5: h5py.File
+    _flush: Callable[[], None]  # RunFile._flush: h5.flush() with the writer's headroom kept
 
     def write_evaluation(self, name: str, arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> None:
         """Store (or replace, atomically) evaluation ``name`` under ``evaluations/<name>``."""
@@ -39,11 +40,11 @@ class ResultGroups:
             g.create_dataset(key, data=np.asarray(value))
         for key, value in attrs.items():
             g.attrs[key] = json.dumps(value) if isinstance(value, dict | list | tuple) else value
-        self.h5.flush()
+        self._flush()
         if name in parent:
             del parent[name]
         parent.move(tmp, name)
-        self.h5.flush()
+        self._flush()
 
     def evaluations(self) -> list[str]:
         return sorted(k for k in self.h5["evaluations"] if not k.startswith(TMP_PREFIX))

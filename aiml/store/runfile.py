@@ -5,8 +5,9 @@ followed by ``flush()``, and the committed row count (root attribute of the grou
 written last, so a kill loses at most the row in flight. Checkpoints are never written in
 place: a new group ``/checkpoints/.tmp-<n>`` is filled, flushed, moved to
 ``/checkpoints/<n>`` and only then marked ``complete``; stale temporaries are removed on
-open. A kill mid-flush can leave the file shorter than its superblock records; opening it
-extends it back (:meth:`RunFile._repair_cut_short`). HDF5's default file-space strategy is
+open. The writer keeps the file longer than any end of file a flush records
+(:func:`aiml.store.filesystem.keep_headroom`), so a kill mid-flush cannot leave it "truncated"
+for HDF5. HDF5's default file-space strategy is
 used: persistent free-space tracking (``fs_persist``, in files created before 2026-12-20)
 adds a superblock message that such a kill could leave undecodable ("invalid file
 space strategy", seen once in a killed Dask sweep). Nothing is pickled: states are arrays and JSON.
@@ -68,7 +69,6 @@ class RunFile(CheckpointStore, ResultGroups):
         self.path = path
         self._lock_fd = lock_fd  # the writer's POSIX lock on the file (None for readers)
         self._checkpoint_bytes = 0
-        self.repaired = False  # set by open(): the file was cut short by a kill mid-flush and extended
 
     # ------------------------------------------------------------------ open/create
     @classmethod
@@ -136,15 +136,8 @@ class RunFile(CheckpointStore, ResultGroups):
         if not p.is_file():
             raise RunFileError(f"run file {str(p)!r} does not exist")
         lock_fd = cls._lock_for_writing(p) if writable else None
-        repaired = False
         try:
-            try:
-                h5 = h5py.File(p, "r+", locking=False) if writable else cls._open_reader(p)
-            except OSError as exc:
-                if not cls._repair_cut_short(p, exc, lock_fd):
-                    raise
-                repaired = True
-                h5 = h5py.File(p, "r+", locking=False) if writable else cls._open_reader(p)
+            h5 = h5py.File(p, "r+", locking=False) if writable else cls._open_reader(p)
         except OSError as exc:
             cls._unlock(lock_fd)
             raise RunFileError(
@@ -157,32 +150,9 @@ class RunFile(CheckpointStore, ResultGroups):
             cls._unlock(lock_fd)
             raise
         run = cls(h5, p, lock_fd)
-        run.repaired = repaired
         if writable:
             run._remove_stale_temporaries()
         return run
-
-    @classmethod
-    def _repair_cut_short(cls, p: Path, exc: OSError, lock_fd: int | None) -> bool:
-        """Extend a file that a kill mid-flush left shorter than its superblock says; whether it did.
-
-        Only under the writer's lock: a writer's own ``lock_fd``, or, for a reader, the lock taken
-        for the repair alone. A file that another process is writing is never touched (its
-        "truncation" is a flush in progress, which a reader meets as a transient error).
-        """
-        size = filesystem.missing_tail(exc)
-        if size is None:
-            return False
-        if lock_fd is not None:
-            return filesystem.extend_to(lock_fd, size)
-        try:
-            fd = cls._lock_for_writing(p)
-        except (RunFileError, OSError):
-            return False  # being written, or not ours to write: leave it
-        try:
-            return filesystem.extend_to(fd, size)
-        finally:
-            cls._unlock(fd)
 
     @staticmethod
     def _check_schema(h5: h5py.File, p: Path) -> None:
@@ -199,9 +169,17 @@ class RunFile(CheckpointStore, ResultGroups):
                 "upgrade aiml to read it"
             )
 
+    def _flush(self) -> None:
+        """``h5.flush()``, the writer's file first kept longer than any end of file the flush records."""
+        if self._lock_fd is not None:
+            filesystem.keep_headroom(self._lock_fd, self.h5.id.get_filesize())
+        self.h5.flush()
+
     def close(self) -> None:
         if self.h5.id.valid:
             self.h5.flush()
+            if self._lock_fd is not None:
+                filesystem.drop_headroom(self._lock_fd, self.h5.id.get_filesize())
             self.h5.close()
         self._unlock(self._lock_fd)
         self._lock_fd = None
@@ -226,7 +204,7 @@ class RunFile(CheckpointStore, ResultGroups):
     def set_config(self, config: Mapping[str, Any]) -> None:
         """Replace the stored config (only the budget changes, when a run is resumed to a new one)."""
         self.h5.attrs["config"] = json.dumps(config, sort_keys=True)
-        self.h5.flush()
+        self._flush()
 
     @property
     def meta(self) -> dict[str, Any]:
@@ -239,13 +217,13 @@ class RunFile(CheckpointStore, ResultGroups):
 
     def set_status(self, status: str) -> None:
         self.h5.attrs["status"] = status
-        self.h5.flush()
+        self._flush()
 
     def set_meta(self, key: str, value: Any) -> None:
         meta = self.meta
         meta[key] = value
         self.h5.attrs["meta"] = json.dumps(meta, sort_keys=True)
-        self.h5.flush()
+        self._flush()
 
     # ------------------------------------------------------------------ free space
     def required_free_bytes(self) -> int:
@@ -292,7 +270,7 @@ class RunFile(CheckpointStore, ResultGroups):
             self._write_parameters(n, np.asarray(parameters, dtype=np.float64).reshape(-1))
         self._write_row("samples", SAMPLE_COLUMNS, n, sample)
         self.h5["samples"].attrs["committed"] = n + 1
-        self.h5.flush()
+        self._flush()
 
     @property
     def n_metrics(self) -> int:
@@ -303,7 +281,7 @@ class RunFile(CheckpointStore, ResultGroups):
         n = self.n_metrics
         self._write_row("metrics", METRIC_COLUMNS, n, metrics)
         self.h5["metrics"].attrs["committed"] = n + 1
-        self.h5.flush()
+        self._flush()
 
     def _write_extras(self, n: int, extras: Mapping[str, Any]) -> None:
         if not extras or int(self.h5.attrs["schema_version"]) < 3:  # an older file keeps its layout
@@ -378,7 +356,7 @@ class RunFile(CheckpointStore, ResultGroups):
             if ds.shape[0] < n + 1:
                 ds.resize(max(n + 1, 2 * ds.shape[0]), axis=0)  # grow geometrically; rows past n are not committed
             ds[n] = row[name]
-        self.h5.flush()
+        self._flush()
 
     def truncate(self, n: int) -> None:
         """Forget rows after the first ``n`` (resume from an earlier point)."""
@@ -391,12 +369,12 @@ class RunFile(CheckpointStore, ResultGroups):
                 ds.resize(n, axis=0)
         self.h5["samples"].attrs["committed"] = min(n, self.n_rows)
         self.h5["metrics"].attrs["committed"] = min(n, self.n_metrics)
-        self.h5.flush()
+        self._flush()
 
     def truncate_metrics(self, n: int) -> None:
         """Forget metrics rows after the first ``n`` (they are recomputed when rows are replayed)."""
         self.h5["metrics"].attrs["committed"] = min(n, self.n_metrics)
-        self.h5.flush()
+        self._flush()
 
     def samples(self) -> dict[str, np.ndarray]:
         """The committed rows by column; with ``"parameters"`` ``(n, k)`` when the run stores task parameters."""

@@ -11,6 +11,9 @@ import pytest
 from tests.conftest import FAST_SETS, run_cli, run_cli_in_process
 from tests.conftest import assert_clean_failure as _assert_clean_failure
 
+#: one xdist worker runs this module, so its module-scoped fixture is built once (`make test` runs -n 2)
+pytestmark = pytest.mark.xdist_group("cli-short-run")
+
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):

@@ -12,6 +12,9 @@ from aiml.analysis.experiments import run_experiment
 from aiml.store.runfile import RunFile
 from tests.conftest import run_cli, run_cli_in_process
 
+#: one xdist worker runs this module, so its module-scoped fixture is built once (`make test` runs -n 2)
+pytestmark = pytest.mark.xdist_group("experiments")
+
 
 @pytest.fixture
 def run(sim_arm_run, tmp_path):

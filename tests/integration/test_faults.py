@@ -174,30 +174,45 @@ def test_a_sigterm_whose_exception_python_swallows_still_stops_the_run_and_exits
         assert run.status == "interrupted" and run.n_rows == 3  # stopped before the next point
 
 
-def test_a_file_cut_short_by_a_kill_mid_flush_is_extended_and_resumes_to_the_uninterrupted_run(tmp_path, fast_raw):
-    """A SIGKILL while HDF5 flushes can leave the file shorter than its superblock records ("truncated
-    file: eof = ... stored_eof = ...", 3 of 460 kills of a writer that only writes). Made here on
-    purpose: the blocks of a checkpoint's flush are cut off after the superblock was written."""
+def test_a_kill_mid_flush_leaves_a_readable_file_that_resumes_to_the_uninterrupted_run(tmp_path, fast_raw):
+    """HDF5 writes the superblock (with the new end of file) before the last blocks of a flush; a
+    SIGKILL between the two used to leave a file every HDF5 reader refuses ("truncated file", 3 of
+    460 kills of a writer that only writes). Made here on purpose, for the first flush of a
+    checkpoint: the file as the kill leaves it has that flush's new blocks missing."""
     from tests.conftest import run_cli_in_process
 
     raw = {**fast_raw, "run": {**fast_raw["run"], "budget": 8, "snapshot_every": 4}}
-    path = tmp_path / "cut.h5"
+    path = tmp_path / "run.h5"
     session = create(resolve(raw), path)
     try:
         explore(session)
     finally:
         session.close()
-    before = path.stat().st_size
-    with RunFile.open(path, writable=True) as run:  # the flush that the kill interrupts: checkpoint 8 again
+    killed, cut = tmp_path / "killed.h5", tmp_path / "cut.h5"
+    with RunFile.open(path, writable=True) as run:
+        run._flush()
+        start = run.h5.id.get_filesize()  # HDF5's end of allocation before the checkpoint
+        real_flush = run._flush
+
+        def flush_then_kill():
+            real_flush()
+            run._flush = real_flush  # only the first flush is cut
+            end = run.h5.id.get_filesize()
+            assert end > start, "the flush wrote nothing past the old end: nothing to cut"
+            image = bytearray(path.read_bytes())  # what a kill leaves: every write so far ...
+            assert len(image) >= end  # ... in a file longer than the end its superblock records
+            image[start:end] = bytes(end - start)  # ... except the blocks the flush had not written
+            killed.write_bytes(bytes(image))
+            cut.write_bytes(bytes(image[:start]))  # the same kill without the writer's headroom
+
+        run._flush = flush_then_kill
         states, extra = run.read_checkpoint(8)
         run.write_checkpoint(8, states, extra, keep={4, 8})
-    assert path.stat().st_size > before, "the flush wrote nothing past the old end: no cut to make"
-    os.truncate(path, before)
-    with pytest.raises(OSError, match="truncated file"):  # what every HDF5 reader meets
-        h5py.File(path, "r", locking=False)
-    with RunFile.open(path) as run:  # a reader (no writer holds the lock) extends it and reads on
-        assert run.repaired and run.n_rows == 8 and 4 in run.checkpoints()
-    resumed = run_cli_in_process("resume", str(path), "--budget", "12", "-q")
+    with pytest.raises(OSError, match="truncated file"):  # what the headroom prevents
+        h5py.File(cut, "r", locking=False)
+    with h5py.File(killed, "r", locking=False) as f:  # any HDF5 reader opens the killed file
+        assert f["samples"].attrs["committed"] == 8
+    resumed = run_cli_in_process("resume", str(killed), "--budget", "12", "-q")
     assert resumed.returncode == 0, resumed.stderr
     reference = tmp_path / "reference.h5"
     session = create(resolve({**raw, "run": {**raw["run"], "budget": 12}}), reference)
@@ -205,6 +220,19 @@ def test_a_file_cut_short_by_a_kill_mid_flush_is_extended_and_resumes_to_the_uni
         explore(session)
     finally:
         session.close()
-    with RunFile.open(path) as a, RunFile.open(reference) as b:
+    with RunFile.open(killed) as a, RunFile.open(reference) as b:
         assert a.n_rows == 12 and np.array_equal(a.samples()["u"], b.samples()["u"])
         assert np.array_equal(a.samples()["x"], b.samples()["x"])
+    assert killed.stat().st_size < path.stat().st_size + (4 << 20)  # the headroom is cut off at close
+
+
+def test_a_closed_run_file_has_no_headroom_left(tmp_path, fast_raw):
+    path = tmp_path / "run.h5"
+    session = create(resolve(fast_raw), path)
+    try:
+        explore(session)
+    finally:
+        session.close()
+    from aiml.store.filesystem import HEADROOM
+
+    assert path.stat().st_size < HEADROOM // 4  # a 12-point run is a few hundred kB; the headroom is 8 MiB

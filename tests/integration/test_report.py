@@ -15,6 +15,9 @@ from aiml.analysis.report.html import CAPTIONS
 from aiml.store.runfile import RunFile
 from tests.conftest import run_cli, run_cli_in_process
 
+#: one xdist worker runs this module, so its module-scoped fixture is built once (`make test` runs -n 2)
+pytestmark = pytest.mark.xdist_group("report")
+
 SHORT_SIM_ARM = [
     "--set",
     "method.n_noisy=6",

@@ -21,6 +21,9 @@ from aiml.store.runfile import RunFile
 from tests.conftest import FAST, run_cli_in_process
 from tests.conftest import assert_clean_failure as _assert_clean_failure
 
+#: one xdist worker runs this module, so its module-scoped fixture is built once (`make test` runs -n 2)
+pytestmark = pytest.mark.xdist_group("sweep")
+
 BUDGET = 12
 NAMES = [
     "seed=0,method.use_integral=true",

@@ -27,6 +27,9 @@ from aiml_std.plants.sim_arm.simulate import U0, SimSettings, hand_position, res
 from aiml_std.plants.sim_arm.skeleton import gravity_torque, moment_arms
 from aiml_std.plants.sim_arm.statics import initial_state, joint_stiffness, solve_static, static_residual
 
+#: one xdist worker runs this module, so its module-scoped fixture is built once (`make test` runs -n 2)
+pytestmark = pytest.mark.xdist_group("sim-arm-survey")
+
 C = derive()
 
 
