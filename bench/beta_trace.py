@@ -1,8 +1,8 @@
 """The calibrated bound of a run at each of its checkpoints (issue 8: stuck seeds against good ones).
 
-The run file keeps the data and the learner's checkpoints but not the calibrated ``beta`` and jitter
-floor of each step (they are recomputed from the data). This restores the learner at every kept
-checkpoint and prints, per checkpoint: ``beta`` and the floor per output, the 95 % quantile of the
+Each checkpoint's ``extra`` stores the calibrated ``beta`` and jitter floor; this restores the learner
+at every kept checkpoint, recomputes them from the data (they agree with the stored ones) and prints,
+per checkpoint: ``beta`` and the floor per output, the 95 % quantile of the
 leave-one-out ratios ``|r_i| / s_-i`` behind ``beta``, the integral-grid points in X_c after that
 row, and the grid137 mean error where the run evaluated at that n.
 
