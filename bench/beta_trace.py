@@ -4,7 +4,9 @@ Each checkpoint's ``extra`` stores the calibrated ``beta`` and jitter floor; thi
 at every kept checkpoint, recomputes them from the data (they agree with the stored ones) and prints,
 per checkpoint: ``beta`` and the floor per output, the 95 % quantile of the
 leave-one-out ratios ``|r_i| / s_-i`` behind ``beta``, the integral-grid points in X_c after that
-row, and the grid137 mean error where the run evaluated at that n.
+row, the grid137 mean error where the run evaluated at that n, and over the integral grid the two
+parts of the estimate (residual and bound: how many grid points each keeps below c) and the median
+distance of the inverse's commands to the nearest data command in the kernel's coordinates.
 
 Usage: ``python bench/beta_trace.py RUN.h5 [RUN.h5 ...] [--json OUT]`` (a forward model with
 ``calibrated_bound`` and ``loo_residuals``, e.g. ``krr``; read-only).
@@ -19,7 +21,31 @@ from pathlib import Path
 import numpy as np
 
 
-def trace(path: Path) -> list[dict]:
+def grid_parts(session) -> dict:
+    """Over the integral grid: how much of ``eps = residual + bound`` is each part, and how far the
+    inverse's commands lie from the data in the kernel's own coordinates (length-scale units)."""
+    from aiml.capabilities import HasKernelCoordinates
+    from aiml.method.estimate import error_estimate, min_distance
+
+    learner = session.learner
+    forward, c = session.plugins.forward, float(session.resolved.config.method.c)
+    est = error_estimate(learner.integral_grid, session.plugins.inverse, forward, learner.bound, learner.device)
+    parts = {
+        "grid_points": len(est.eps),
+        "residual_below_c": int((est.residual < c).sum()),
+        "bound_below_c": int((est.bound < c).sum()),
+        "in_xc": int((est.eps < c).sum()),
+        "median_bound_m": round(float(np.median(est.bound)), 5),
+        "median_residual_m": round(float(np.median(est.residual)), 5),
+    }
+    if isinstance(forward, HasKernelCoordinates) and learner.data_u:
+        z_grid = forward.kernel_coordinates(est.u)[0]
+        z_data = forward.kernel_coordinates(np.asarray(learner.data_u))[0]
+        parts["median_distance_to_data_lengthscales"] = round(float(np.median(min_distance(z_grid, z_data))), 3)
+    return parts
+
+
+def trace(path: Path, at: set[int] | None = None) -> list[dict]:
     from aiml.running.session import reopen
     from aiml.store.runfile import RunFile
 
@@ -29,6 +55,8 @@ def trace(path: Path) -> list[dict]:
         evaluations = {k: run.evaluation_summary(k) for k in run.evaluations()}
     rows = []
     for n in checkpoints:
+        if at is not None and n not in at:
+            continue
         session = reopen(path, writable=False, at=n)
         try:
             forward, method = session.plugins.forward, session.resolved.config.method
@@ -46,6 +74,7 @@ def trace(path: Path) -> list[dict]:
                     "loo_ratio_q95": np.round(np.quantile(ratio, 0.95, axis=0), 3).tolist(),
                     "n_xc": int(metrics["n_xc"][at_n[-1]]) if at_n.size else None,
                     "grid137_mean_error_mm": None if summary is None else round(1000 * summary["mean_error"], 2),
+                    **grid_parts(session),
                 }
             )
         finally:
@@ -57,10 +86,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="+")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--at", default=None, help="only these checkpoints, comma-separated (default: all)")
     args = parser.parse_args()
+    at = {int(v) for v in args.at.split(",")} if args.at else None
     out = {}
     for path in args.runs:
-        out[str(path)] = trace(path)
+        out[str(path)] = trace(path, at)
         print(path)
         for row in out[str(path)]:
             print("  " + "  ".join(f"{k}={v}" for k, v in row.items()), flush=True)
