@@ -25,7 +25,7 @@ def grid_parts(session) -> dict:
     """Over the integral grid: how much of ``eps = residual + bound`` is each part, and how far the
     inverse's commands lie from the data in the kernel's own coordinates (length-scale units)."""
     from aiml.capabilities import HasKernelCoordinates
-    from aiml.method.estimate import error_estimate, min_distance
+    from aiml.method.estimate import error_estimate, min_distance, residual
 
     learner = session.learner
     forward, c = session.plugins.forward, float(session.resolved.config.method.c)
@@ -38,6 +38,11 @@ def grid_parts(session) -> dict:
         "median_bound_m": round(float(np.median(est.bound)), 5),
         "median_residual_m": round(float(np.median(est.residual)), 5),
     }
+    if learner.data_x:  # the inverse on its own data's outcomes: does it reproduce them at all?
+        at_data = residual(np.asarray(learner.data_x), session.plugins.inverse, forward, learner.device)
+        parts["data_points"] = len(at_data)
+        parts["data_residual_below_c"] = int((at_data < c).sum())
+        parts["median_data_residual_m"] = round(float(np.median(at_data)), 5)
     if isinstance(forward, HasKernelCoordinates) and learner.data_u:
         z_grid = forward.kernel_coordinates(est.u)[0]
         z_data = forward.kernel_coordinates(np.asarray(learner.data_u))[0]
