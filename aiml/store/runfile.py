@@ -85,7 +85,7 @@ class RunFile(CheckpointStore, ResultGroups):
         tmp = p.with_name(f".{p.name}.creating-{os.getpid()}")
         try:
             try:
-                with h5py.File(tmp, "w", locking=False) as h5:  # HDF5's default file-space strategy: see _layout
+                with h5py.File(tmp, "w", locking=False) as h5:  # HDF5's default file-space strategy (module docstring)
                     cls._layout(h5, config, meta, m, d)
             except OSError as exc:
                 if exc.errno == errno.ENOSPC or "No space left" in str(exc):
@@ -177,7 +177,7 @@ class RunFile(CheckpointStore, ResultGroups):
 
     def close(self) -> None:
         if self.h5.id.valid:
-            self.h5.flush()
+            self._flush()
             if self._lock_fd is not None:
                 filesystem.drop_headroom(self._lock_fd, self.h5.id.get_filesize())
             self.h5.close()
