@@ -21,6 +21,17 @@ from aiml.store.runfile import RunFile
 from aiml.store.snapshot import consistent_copy
 
 DiskUsage = namedtuple("DiskUsage", "total used free")
+
+
+def _explore_to_end(raw: dict, path) -> None:
+    """A new run of config ``raw`` at ``path``, explored to its budget in this process."""
+    session = create(resolve(raw), path)
+    try:
+        explore(session)
+    finally:
+        session.close()
+
+
 FAST_SETS = ["--set", "method.n_noisy=5", "--set", "method.integral_grid=15", "--set", "method.explore_grid=40"]
 
 
@@ -63,11 +74,7 @@ def test_a_filling_disk_stops_the_run_before_a_point_and_it_resumes_once_space_i
     finally:
         resumed.close()
     reference = tmp_path / "reference.h5"
-    session = create(resolve({**fast_raw, "run": {**fast_raw["run"], "budget": 12}}), reference)
-    try:
-        explore(session)
-    finally:
-        session.close()
+    _explore_to_end({**fast_raw, "run": {**fast_raw["run"], "budget": 12}}, reference)
     with RunFile.open(path) as a, RunFile.open(reference) as b:
         assert a.n_rows == 12 and np.array_equal(a.samples()["u"], b.samples()["u"])
 
@@ -183,11 +190,7 @@ def test_a_kill_mid_flush_leaves_a_readable_file_that_resumes_to_the_uninterrupt
 
     raw = {**fast_raw, "run": {**fast_raw["run"], "budget": 8, "snapshot_every": 4}}
     path = tmp_path / "run.h5"
-    session = create(resolve(raw), path)
-    try:
-        explore(session)
-    finally:
-        session.close()
+    _explore_to_end(raw, path)
     killed, cut = tmp_path / "killed.h5", tmp_path / "cut.h5"
     with RunFile.open(path, writable=True) as run:
         run._flush()
@@ -215,11 +218,7 @@ def test_a_kill_mid_flush_leaves_a_readable_file_that_resumes_to_the_uninterrupt
     resumed = run_cli_in_process("resume", str(killed), "--budget", "12", "-q")
     assert resumed.returncode == 0, resumed.stderr
     reference = tmp_path / "reference.h5"
-    session = create(resolve({**raw, "run": {**raw["run"], "budget": 12}}), reference)
-    try:
-        explore(session)
-    finally:
-        session.close()
+    _explore_to_end({**raw, "run": {**raw["run"], "budget": 12}}, reference)
     with RunFile.open(killed) as a, RunFile.open(reference) as b:
         assert a.n_rows == 12 and np.array_equal(a.samples()["u"], b.samples()["u"])
         assert np.array_equal(a.samples()["x"], b.samples()["x"])
@@ -228,11 +227,7 @@ def test_a_kill_mid_flush_leaves_a_readable_file_that_resumes_to_the_uninterrupt
 
 def test_a_closed_run_file_has_no_headroom_left(tmp_path, fast_raw):
     path = tmp_path / "run.h5"
-    session = create(resolve(fast_raw), path)
-    try:
-        explore(session)
-    finally:
-        session.close()
+    _explore_to_end(fast_raw, path)
     from aiml.store.filesystem import HEADROOM
 
     assert path.stat().st_size < HEADROOM // 4  # a 12-point run is a few hundred kB; the headroom is 8 MiB
