@@ -10,7 +10,8 @@ parent SIGKILLs it at a random moment and tries to open the file with h5py. Mode
 * ``--headroom``: before every flush the file is kept 8 MiB longer than HDF5's end of allocation,
   as :func:`aiml.store.filesystem.keep_headroom` does.
 
-Measured on the development machine (200 kills each, ``--seed 7``; and 60 with persist, seed 1):
+Measured on the development machine with this loop (run then from a scratch copy of it, same
+write pattern and kill timing; 200 kills each, seed 7; and 60 with persist, seed 1):
 persist 1 of 200 and 1 of 60 unreadable, default 1 of 200, default with headroom 0 of 200. Every
 unreadable file was "truncated file: eof = ..., stored_eof = ..." and opened once extended with zeros.
 
