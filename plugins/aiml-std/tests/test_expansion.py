@@ -48,7 +48,11 @@ def _context(forward, inverse, U, X, rng) -> ExplorationContext:
 
 def test_every_fourth_proposal_is_a_command_inside_the_trust_region_in_u():
     forward, inverse, U, X = _models()
-    explorer = Expansion(Expansion.Config(share_max=0.25), PluginContext(rng=np.random.default_rng(0)))
+    # share_stalled = 0: the base schedule alone (no outcome is told here, so every (5.83) step would count
+    # as failed and the stalled rule would raise the share)
+    explorer = Expansion(
+        Expansion.Config(share_max=0.25, share_stalled=0.0), PluginContext(rng=np.random.default_rng(0))
+    )
     rng = np.random.default_rng(1)
     kinds = []
     for _ in range(8):
@@ -92,6 +96,47 @@ def test_share_falls_when_expansions_stop_finding_new_configurations_and_rises_a
     # an expansion whose outcome was not added (unsettled) counts as a failure
     _score(explorer, forward, inverse, U, X, [None])
     assert explorer._outcomes[-1] is False
+
+
+def _score_targets(explorer, forward, inverse, U, X, outcomes):
+    """Tell ``explorer`` that its pending (5.83) steps gave ``outcomes`` (rows ``(2,)``, ``None``: unsettled)."""
+    explorer._pending_targets, explorer._pending_target_start = len(outcomes), len(X)
+    settled = [x for x in outcomes if x is not None]
+    data_x = np.vstack([X, *settled]) if settled else X
+    data_u = np.vstack([U, np.full((len(settled), 3), 0.3)]) if settled else U
+    explorer._record_pending(_context(forward, inverse, data_u, data_x, np.random.default_rng(0)))
+
+
+def test_share_rises_while_the_target_steps_stall_and_the_expansion_steps_do_not():
+    forward, inverse, U, X = _models()
+    config = Expansion.Config(share_max=0.25, share_min=0.05, share_stalled=0.75, window=4)
+    explorer = Expansion(config, PluginContext(rng=np.random.default_rng(0)))
+    _score(explorer, forward, inverse, U, X, [np.array([5.0, 5.0]), X[0]])  # expansion success rate 1/2
+    assert abs(explorer.share() - (0.05 + 0.2 * 0.5)) < 1e-12  # no (5.83) record yet: the base schedule
+    # four (5.83) steps: three repeat known configurations, one did not settle -> rate 0
+    _score_targets(explorer, forward, inverse, U, X, [X[1], X[2], None, X[3]])
+    assert explorer._target_outcomes == [False] * 4
+    assert abs(explorer.share() - 0.75) < 1e-12  # matching gives 1/(1/2 + 0) -> capped at share_stalled
+    # (5.83) steps that land far from everything again: rate 1/4 < 1/2 -> matching 0.5 / 0.75
+    _score_targets(explorer, forward, inverse, U, X, [np.array([4.0, -4.0])])
+    assert abs(explorer.share() - 0.5 / 0.75) < 1e-12
+    _score_targets(explorer, forward, inverse, U, X, [np.array([-4.0, 4.0]), np.array([4.0, 4.0])])
+    assert abs(explorer.share() - (0.05 + 0.2 * 0.5)) < 1e-12  # 3/4 >= 1/2: back to the base schedule
+    off = Expansion(config.model_copy(update={"share_stalled": 0.0}), PluginContext(rng=np.random.default_rng(0)))
+    off._outcomes, off._target_outcomes = list(explorer._outcomes), [False] * 4
+    assert abs(off.share() - (0.05 + 0.2 * 0.5)) < 1e-12
+
+
+def test_the_target_steps_record_survives_a_checkpoint():
+    forward, inverse, U, X = _models()
+    a = Expansion(Expansion.Config(window=4), PluginContext(rng=np.random.default_rng(0)))
+    _score_targets(a, forward, inverse, U, X, [X[1], np.array([5.0, 5.0])])
+    a._pending_targets, a._pending_target_start = 2, len(X)
+    b = Expansion(Expansion.Config(window=4), PluginContext(rng=np.random.default_rng(0)))
+    b.load_state_dict({k: np.asarray(v).copy() for k, v in a.state_dict().items()})
+    assert b._target_outcomes == [False, True]
+    assert (b._pending_targets, b._pending_target_start) == (2, len(X))
+    assert b.share() == a.share()
 
 
 def test_expansion_steps_of_one_batch_are_scored_together_once_the_batch_is_measured():
@@ -164,3 +209,20 @@ def test_expansion_keeps_away_from_commands_that_did_not_settle():
     off = Expansion(Expansion.Config(unsettled_radius=0.0), PluginContext(rng=np.random.default_rng(0)))
     again = _first_command(off, ctx)
     assert np.array_equal(again.u, free.u)
+
+
+def test_box_only_keeps_the_expansion_step_inside_the_bounding_box():
+    forward, inverse, U, X = _models()
+    small = Box((-0.1, -0.1), (0.1, 0.1))  # most predictions of the candidates lie outside it
+
+    def step(box_only: bool) -> CommandProposal:
+        ctx = _context(forward, inverse, U, X, np.random.default_rng(5))
+        ctx.bounding_box = small
+        explorer = Expansion(Expansion.Config(box_only=box_only), PluginContext(rng=np.random.default_rng(0)))
+        return _first_command(explorer, ctx)
+
+    def inside(p: np.ndarray) -> bool:
+        return bool(np.all((p >= small.low_array) & (p <= small.high_array)))
+
+    assert not inside(step(False).predicted_x)  # the largest predicted gain lies outside the box
+    assert inside(step(True).predicted_x)

@@ -26,15 +26,19 @@ An expansion step therefore chooses a *command*, not a target (:class:`CommandPr
    to a command whose outcome did not settle is dropped. Such commands never enter the data,
    so without this the same unsettled corner of ``U`` (on sim-arm: every muscle nearly off,
    an arm that swings for longer than the plant waits) is proposed again and again;
-4. the choice: the candidate whose predicted outcome ``phi(u)`` lies farthest from the reached
+4. optionally (``box_only``; off by default, see docs/results.md) only candidates whose predicted
+   outcome lies in the plant's bounding box;
+5. the choice: the candidate whose predicted outcome ``phi(u)`` lies farthest from the reached
    configurations ``D_X`` (the predicted gain in fill distance).
 
 How often: a share ``p`` of the proposals are expansions (the rest are (5.83)); ``p`` follows
 the recent expansions' success, i.e. whether their outcomes landed at least ``max(d_T, c)``
 from every earlier outcome (scored when the next batch begins, so several expansion steps may share
 a batch, ``run.batch``): while expansion keeps finding new configurations ``p`` stays at
-``share_max``, once it only lands among known ones ``p`` falls towards ``share_min``. The
-schedule is a deterministic accumulator (no extra randomness), and the explorer's state
+``share_max``, once it only lands among known ones ``p`` falls towards ``share_min``. With
+``share_stalled > 0`` (off by default) the (5.83) steps are scored the same way, and while they
+succeed less often than the expansion steps ``p`` rises to match the two rates (at most
+``share_stalled``). The schedule is a deterministic accumulator (no extra randomness), and the explorer's state
 (the success record) is part of the checkpoint, so runs are reproducible and resumable.
 """
 
@@ -59,6 +63,14 @@ class Expansion:
 
         share_max: float = Field(0.25, ge=0.0, le=1.0, description="share of expansion steps while they succeed (-)")
         share_min: float = Field(0.05, ge=0.0, le=1.0, description="share of expansion steps once they stop (-)")
+        share_stalled: float = Field(
+            0.0,
+            ge=0.0,
+            le=1.0,
+            description="largest share of expansion steps while the (5.83) steps add new configurations less often "
+            "than the expansion steps (-); the share then matches the two success rates; 0 = off (default: on "
+            "sim-arm it reshuffled which seeds did well, docs/results.md)",
+        )
         window: int = Field(10, ge=1, le=1000, description="recent expansion steps that set the share (count)")
         candidates: int = Field(4096, ge=16, le=1_000_000, description="candidate commands per expansion step (count)")
         uncertainty_limit: float = Field(
@@ -74,6 +86,12 @@ class Expansion:
             description="smallest distance of a candidate from a command that did not settle, in kernel "
             "length-scales (-); 0 disables",
         )
+        box_only: bool = Field(
+            False,
+            description="drop candidates whose predicted outcome lies outside the bounding box (the box holds "
+            "every reachable outcome: such a prediction is an extrapolation artefact); all are kept if none is "
+            "inside; off by default (on sim-arm it reshuffled which seeds did well, docs/results.md)",
+        )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
             description="range of the random steps from tried commands, as fractions of each input's width (-)",
@@ -87,14 +105,30 @@ class Expansion:
         # (a NaN row: a checkpoint of an older version, scored by the row at that data index)
         self._pending_n: list[int] = []
         self._pending_u: list[np.ndarray] = []
+        # the (5.83) steps: success of each finished one, and the ones of the current batch (count, data count then)
+        self._target_outcomes: list[bool] = []
+        self._pending_targets, self._pending_target_start = 0, 0
 
     # ------------------------------------------------------------------ schedule
     def share(self) -> float:
-        """Current share of expansion steps: ``share_min + (share_max - share_min) x`` recent success rate."""
+        """Current share of expansion steps.
+
+        ``share_min + (share_max - share_min) r_e`` with ``r_e`` the recent expansion steps' success
+        rate; and while the recent (5.83) steps succeed less often (``r_t < r_e``), at least
+        ``r_e / (r_e + r_t)`` (probability matching between the two kinds of step), at most
+        ``share_stalled``. Without a record a rate counts as 1.
+        """
         cfg = self.config
-        recent = self._outcomes[-cfg.window :]
-        rate = 1.0 if not recent else float(np.mean(recent))
-        return cfg.share_min + (cfg.share_max - cfg.share_min) * rate
+        rate_expansion = self._rate(self._outcomes)
+        share = cfg.share_min + (cfg.share_max - cfg.share_min) * rate_expansion
+        rate_target = self._rate(self._target_outcomes)
+        if rate_target < rate_expansion:
+            share = max(share, min(cfg.share_stalled, rate_expansion / (rate_expansion + rate_target)))
+        return share
+
+    def _rate(self, outcomes: list[bool]) -> float:
+        recent = outcomes[-self.config.window :]
+        return 1.0 if not recent else float(np.mean(recent))
 
     def _record_pending(self, ctx: ExplorationContext) -> None:
         """Score the expansion steps of the previous batch, now that their outcomes are (or are not) in the data.
@@ -102,17 +136,29 @@ class Expansion:
         A step succeeded if its command joined the data (it settled) at least ``max(d_T, c)`` from every
         earlier configuration. Within a batch (``ctx.pending_x`` not empty) nothing is scored yet.
         """
-        if not self._pending_n or (ctx.pending_x is not None and len(ctx.pending_x) > 0):
+        if not (self._pending_n or self._pending_targets) or (ctx.pending_x is not None and len(ctx.pending_x) > 0):
             return
         data_u, data_x = np.asarray(ctx.data_u), np.asarray(ctx.data_x)
+        threshold = max(ctx.target_separation, ctx.c)
+        expansion_rows = []
         for start, u in zip(self._pending_n, self._pending_u, strict=True):
             index = self._data_index(data_u, start, u)
-            success = False
-            if index is not None and index > 0:
-                novelty = float(min_distance(data_x[index][None], data_x[:index])[0])
-                success = novelty >= max(ctx.target_separation, ctx.c)
-            self._outcomes.append(success)
+            expansion_rows.append(index)
+            self._outcomes.append(self._novel(data_x, index, threshold))
+        if self._pending_targets:  # (5.83) steps: the batch's other new data rows, in order; unsettled ones failed
+            start = self._pending_target_start
+            rows = [i for i in range(start, len(data_x)) if i not in expansion_rows][: self._pending_targets]
+            self._target_outcomes += [self._novel(data_x, i, threshold) for i in rows]
+            self._target_outcomes += [False] * (self._pending_targets - len(rows))
         self._pending_n, self._pending_u = [], []
+        self._pending_targets, self._pending_target_start = 0, 0
+
+    @staticmethod
+    def _novel(data_x: np.ndarray, index: int | None, threshold: float) -> bool:
+        """Whether data row ``index`` (``None``: did not settle) lies ``threshold`` or more from every earlier one."""
+        if index is None or index <= 0:
+            return False
+        return bool(float(min_distance(data_x[index][None], data_x[:index])[0]) >= threshold)
 
     @staticmethod
     def _data_index(data_u: np.ndarray, start: int, u: np.ndarray) -> int | None:
@@ -133,6 +179,9 @@ class Expansion:
                 self._pending_u.append(np.asarray(proposal.u, dtype=np.float64).copy())
                 return proposal
         self._accumulator = min(self._accumulator, 1.0)
+        if self._pending_targets == 0:
+            self._pending_target_start = len(ctx.data_x)
+        self._pending_targets += 1
         return trust_region_target(ctx)
 
     # ------------------------------------------------------------------ expansion step
@@ -172,12 +221,29 @@ class Expansion:
         if not settles.any():
             return None
         cand, phi_np = cand[settles], phi_np[settles]
+        plausible = self._inside_box(ctx, phi_np)
+        if plausible.any():
+            cand, phi_np = cand[plausible], phi_np[plausible]
         allowed = ctx.history_allows(phi_np)
         if allowed.any():
             cand, phi_np = cand[allowed], phi_np[allowed]
         gain = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
         best = int(np.argmax(gain))
         return CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy())
+
+    def _inside_box(self, ctx: ExplorationContext, phi: np.ndarray) -> np.ndarray:
+        """Mask of candidates whose predicted outcome lies in the bounding box (``explorer.box_only``).
+
+        The plant declares a box that contains every reachable outcome (Def. 5.37), so a prediction
+        outside it is an extrapolation artefact, wrong by at least its distance to the box; ranked by
+        predicted gain such candidates win *because* they are wrong (on sim-arm 22-37 % of the
+        expansion steps of the runs that stayed small, 5-10 % of the others, docs/results.md).
+        """
+        if not self.config.box_only:
+            return np.ones(len(phi), dtype=bool)
+        box = ctx.bounding_box
+        inside: np.ndarray = np.all((phi >= box.low_array) & (phi <= box.high_array), axis=1)
+        return inside
 
     def _away_from_unsettled(self, ctx: ExplorationContext, cand: np.ndarray) -> np.ndarray:
         """Mask of candidates at least ``unsettled_radius`` length-scales from every unsettled command.
@@ -209,6 +275,8 @@ class Expansion:
             "outcomes": np.asarray(self._outcomes, dtype=bool),
             "pending_n": np.asarray(self._pending_n, dtype=np.int64),
             "pending_u": np.stack(self._pending_u) if self._pending_u else np.zeros((0, 0)),
+            "target_outcomes": np.asarray(self._target_outcomes, dtype=bool),
+            "pending_targets": np.asarray([self._pending_targets, self._pending_target_start], dtype=np.int64),
         }
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
@@ -220,6 +288,11 @@ class Expansion:
             self._pending_n = [int(v) for v in np.asarray(state["pending_n"]).reshape(-1)]
             rows = np.asarray(state["pending_u"], dtype=np.float64)
             self._pending_u = [row.copy() for row in rows.reshape(len(self._pending_n), -1)] if self._pending_n else []
+            if "target_outcomes" in state:
+                self._target_outcomes = [bool(v) for v in np.asarray(state["target_outcomes"]).reshape(-1)]
+                self._pending_targets, self._pending_target_start = (
+                    int(v) for v in np.asarray(state["pending_targets"]).reshape(2)
+                )
         else:  # a checkpoint of an older version: one pending step, scored by its data index
             pending = int(np.asarray(state["pending"]))
             self._pending_n = [pending] if pending >= 0 else []
