@@ -226,3 +226,23 @@ def test_box_only_keeps_the_expansion_step_inside_the_bounding_box():
 
     assert not inside(step(False).predicted_x)  # the largest predicted gain lies outside the box
     assert inside(step(True).predicted_x)
+
+
+def test_the_lower_bound_gain_prefers_a_surely_made_gain_over_a_promised_one():
+    forward, inverse, U, X = _models()
+
+    def step(gain: str) -> tuple[CommandProposal, float, float]:
+        ctx = _context(forward, inverse, U, X, np.random.default_rng(5))
+        proposal = _first_command(
+            Expansion(Expansion.Config(gain=gain), PluginContext(rng=np.random.default_rng(0))), ctx
+        )
+        with torch.no_grad():
+            _, s = forward.predict_with_error_scale(torch.as_tensor(proposal.u[None]))
+        bound = float(np.linalg.norm(ctx.beta * s.numpy()[0]))
+        predicted = float(np.min(np.linalg.norm(X - proposal.predicted_x, axis=1)))
+        return proposal, predicted, predicted - bound
+
+    _, promised_by_prediction, sure_by_prediction = step("predicted")
+    _, promised_by_bound, sure_by_bound = step("lower-bound")
+    assert promised_by_prediction >= promised_by_bound  # each rule picks the best by its own measure
+    assert sure_by_bound > sure_by_prediction  # ... and they differ on this data

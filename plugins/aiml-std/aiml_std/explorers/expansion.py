@@ -45,6 +45,7 @@ succeed less often than the expansion steps ``p`` rises to match the two rates (
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Literal
 
 import numpy as np
 import torch
@@ -53,6 +54,11 @@ from pydantic import BaseModel, ConfigDict, Field
 from aiml.method.estimate import as_tensor, min_distance
 from aiml.protocols import CommandProposal, ExplorationContext, HasKernelCoordinates, PluginContext, StateDict
 from aiml_std.explorers.fill_distance import trust_region_target
+
+
+def _floor(ctx: ExplorationContext) -> np.ndarray:
+    """The bound's jitter floor of the core's context (0 for a context without one)."""
+    return np.asarray(getattr(ctx, "floor", None) if getattr(ctx, "floor", None) is not None else 0.0)
 
 
 class Expansion:
@@ -91,6 +97,12 @@ class Expansion:
             description="drop candidates whose predicted outcome lies outside the bounding box (the box holds "
             "every reachable outcome: such a prediction is an extrapolation artefact); all are kept if none is "
             "inside; off by default (on sim-arm it reshuffled which seeds did well, docs/results.md)",
+        )
+        gain: Literal["predicted", "lower-bound"] = Field(
+            "predicted",
+            description="how a candidate is ranked: 'predicted' = distance of its predicted outcome from the data; "
+            "'lower-bound' = that distance minus its error bound ||beta s(u) + f|| (the fill-distance lower "
+            "bound (5.53) of a command: the gain surely made)",
         )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
@@ -212,22 +224,22 @@ class Expansion:
         if ctx.n_parameters:  # target-space rows (phi, p): a step keeps the task parameters of its start row
             k = ctx.n_parameters
             phi = torch.cat([phi, as_tensor(ctx.data_x[origin, -k:], ctx.device)], dim=1)
-        s_max = s.max(dim=1).values.cpu().numpy()
-        inside = s_max <= self.config.uncertainty_limit
+        s_np = s.cpu().numpy()
+        inside = s_np.max(axis=1) <= self.config.uncertainty_limit
         if not inside.any():
             return None
-        cand, phi_np = cand[inside], phi.cpu().numpy()[inside]
+        cand, phi_np, s_np = cand[inside], phi.cpu().numpy()[inside], s_np[inside]
         settles = self._away_from_unsettled(ctx, cand)
         if not settles.any():
             return None
-        cand, phi_np = cand[settles], phi_np[settles]
-        plausible = self._inside_box(ctx, phi_np)
-        if plausible.any():
-            cand, phi_np = cand[plausible], phi_np[plausible]
-        allowed = ctx.history_allows(phi_np)
-        if allowed.any():
-            cand, phi_np = cand[allowed], phi_np[allowed]
+        cand, phi_np, s_np = cand[settles], phi_np[settles], s_np[settles]
+        for rule in (self._inside_box, lambda c, p: c.history_allows(p)):  # soft: dropped if none meets it
+            preferred = rule(ctx, phi_np)
+            if preferred.any():
+                cand, phi_np, s_np = cand[preferred], phi_np[preferred], s_np[preferred]
         gain = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
+        if self.config.gain == "lower-bound":  # (5.53) for a command: the gain surely made
+            gain = gain - np.linalg.norm(np.asarray(ctx.beta) * s_np + _floor(ctx), axis=1)
         best = int(np.argmax(gain))
         return CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy())
 
