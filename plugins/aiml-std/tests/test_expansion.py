@@ -246,3 +246,23 @@ def test_the_lower_bound_gain_prefers_a_surely_made_gain_over_a_promised_one():
     _, promised_by_bound, sure_by_bound = step("lower-bound")
     assert promised_by_prediction >= promised_by_bound  # each rule picks the best by its own measure
     assert sure_by_bound > sure_by_prediction  # ... and they differ on this data
+
+
+def test_steps_start_from_the_data_commands_too_when_asked():
+    forward, inverse, U, X = _models()
+    for step_from, rows in (("inverse", len(X)), ("inverse+data", 2 * len(X))):
+        explorer = Expansion(Expansion.Config(step_from=step_from), PluginContext(rng=np.random.default_rng(0)))
+        starts: list[np.ndarray] = []
+        original = explorer._candidates
+
+        def spy(ctx, base, original=original, starts=starts):
+            starts.append(base)
+            return original(ctx, base)
+
+        explorer._candidates = spy  # type: ignore[method-assign]
+        _first_command(explorer, _context(forward, inverse, U, X, np.random.default_rng(5)))
+        assert starts[0].shape == (rows, 3)
+        with torch.no_grad():
+            np.testing.assert_allclose(starts[0][: len(X)], inverse.predict(torch.as_tensor(X)).numpy())
+        if step_from == "inverse+data":
+            np.testing.assert_array_equal(starts[0][len(X) :], U)

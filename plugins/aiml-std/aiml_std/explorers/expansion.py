@@ -98,6 +98,12 @@ class Expansion:
             "every reachable outcome: such a prediction is an extrapolation artefact); all are kept if none is "
             "inside; off by default (on sim-arm it reshuffled which seeds did well, docs/results.md)",
         )
+        step_from: Literal["inverse", "inverse+data"] = Field(
+            "inverse",
+            description="where the random steps start: 'inverse' = the inverse's commands pi(x_i) for the reached "
+            "configurations; 'inverse+data' = those and the data commands u_i themselves (a command that reached "
+            "a new configuration the inverse does not reproduce can be followed up)",
+        )
         gain: Literal["predicted", "lower-bound"] = Field(
             "predicted",
             description="how a candidate is ranked: 'predicted' = distance of its predicted outcome from the data; "
@@ -219,11 +225,14 @@ class Expansion:
         # steps from the inverse's own commands for the reached configurations: the new command stays
         # near the manifold pi(X) the inverse uses, so what it finds extends that manifold
         base = ctx.inverse.predict(as_tensor(ctx.data_x, ctx.device)).cpu().numpy()
+        if self.config.step_from == "inverse+data" and len(ctx.data_u):
+            base = np.concatenate([base, np.asarray(ctx.data_u, dtype=np.float64)], axis=0)
         cand, origin = self._candidates(ctx, base)
         phi, s = ctx.forward.predict_with_error_scale(as_tensor(cand, ctx.device))
         if ctx.n_parameters:  # target-space rows (phi, p): a step keeps the task parameters of its start row
             k = ctx.n_parameters
-            phi = torch.cat([phi, as_tensor(ctx.data_x[origin, -k:], ctx.device)], dim=1)
+            rows = origin % len(ctx.data_x)  # base rows: pi(x_i), then (step_from) u_i
+            phi = torch.cat([phi, as_tensor(ctx.data_x[rows, -k:], ctx.device)], dim=1)
         s_np = s.cpu().numpy()
         inside = s_np.max(axis=1) <= self.config.uncertainty_limit
         if not inside.any():
