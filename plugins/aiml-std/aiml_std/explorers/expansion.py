@@ -51,14 +51,9 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
-from aiml.method.estimate import as_tensor, min_distance
+from aiml.method.estimate import ErrorBound, as_tensor, min_distance
 from aiml.protocols import CommandProposal, ExplorationContext, HasKernelCoordinates, PluginContext, StateDict
 from aiml_std.explorers.fill_distance import trust_region_target
-
-
-def _floor(ctx: ExplorationContext) -> np.ndarray:
-    """The bound's jitter floor of the core's context (0 for a context without one)."""
-    return np.asarray(getattr(ctx, "floor", None) if getattr(ctx, "floor", None) is not None else 0.0)
 
 
 class Expansion:
@@ -197,9 +192,10 @@ class Expansion:
                 self._pending_u.append(np.asarray(proposal.u, dtype=np.float64).copy())
                 return proposal
         self._accumulator = min(self._accumulator, 1.0)
-        if self._pending_targets == 0:
-            self._pending_target_start = len(ctx.data_x)
-        self._pending_targets += 1
+        if self.config.share_stalled > 0:  # only the stalled rule reads the (5.83) steps' record
+            if self._pending_targets == 0:
+                self._pending_target_start = len(ctx.data_x)
+            self._pending_targets += 1
         return trust_region_target(ctx)
 
     # ------------------------------------------------------------------ expansion step
@@ -233,24 +229,29 @@ class Expansion:
             k = ctx.n_parameters
             rows = origin % len(ctx.data_x)  # base rows: pi(x_i), then (step_from) u_i
             phi = torch.cat([phi, as_tensor(ctx.data_x[rows, -k:], ctx.device)], dim=1)
-        s_np = s.cpu().numpy()
-        inside = s_np.max(axis=1) <= self.config.uncertainty_limit
-        if not inside.any():
+        keep = np.flatnonzero(s.max(dim=1).values.cpu().numpy() <= self.config.uncertainty_limit)
+        if not keep.size:
             return None
-        cand, phi_np, s_np = cand[inside], phi.cpu().numpy()[inside], s_np[inside]
+        cand, phi_np = cand[keep], phi.cpu().numpy()[keep]
         settles = self._away_from_unsettled(ctx, cand)
         if not settles.any():
             return None
-        cand, phi_np, s_np = cand[settles], phi_np[settles], s_np[settles]
-        for rule in (self._inside_box, lambda c, p: c.history_allows(p)):  # soft: dropped if none meets it
-            preferred = rule(ctx, phi_np)
-            if preferred.any():
-                cand, phi_np, s_np = cand[preferred], phi_np[preferred], s_np[preferred]
+        keep, cand, phi_np = keep[settles], cand[settles], phi_np[settles]
+        for preferred in (self._inside_box, self._allowed_by_history):  # soft rules: dropped if none meets one
+            mask = preferred(ctx, phi_np)
+            if mask.any():
+                keep, cand, phi_np = keep[mask], cand[mask], phi_np[mask]
         gain = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
         if self.config.gain == "lower-bound":  # (5.53) for a command: the gain surely made
-            gain = gain - np.linalg.norm(np.asarray(ctx.beta) * s_np + _floor(ctx), axis=1)
+            bound = ErrorBound.of(ctx.beta, len(ctx.beta), getattr(ctx, "floor", None))
+            gain = gain - bound.norm(s[torch.as_tensor(keep, device=s.device)]).cpu().numpy()
         best = int(np.argmax(gain))
         return CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy())
+
+    @staticmethod
+    def _allowed_by_history(ctx: ExplorationContext, phi: np.ndarray) -> np.ndarray:
+        """Mask of candidates whose predicted outcome keeps ``d_T`` from the recent targets (5.83c)."""
+        return ctx.history_allows(phi)
 
     def _inside_box(self, ctx: ExplorationContext, phi: np.ndarray) -> np.ndarray:
         """Mask of candidates whose predicted outcome lies in the bounding box (``explorer.box_only``).
