@@ -266,3 +266,26 @@ def test_steps_start_from_the_data_commands_too_when_asked():
             np.testing.assert_allclose(starts[0][: len(X)], inverse.predict(torch.as_tensor(X)).numpy())
         if step_from == "inverse+data":
             np.testing.assert_array_equal(starts[0][len(X) :], U)
+
+
+def test_a_target_step_gives_way_to_the_command_with_the_larger_proven_gain():
+    forward, inverse, U, X = _models()  # an untrained inverse: its targets' estimates are large
+    explorer = Expansion(Expansion.Config(command_bound_steps=True), PluginContext(rng=np.random.default_rng(0)))
+    ctx = _context(forward, inverse, U, X, np.random.default_rng(6))
+    proposed = explorer.propose(ctx)  # accumulator 0.25: a (5.83) step
+    assert isinstance(proposed, CommandProposal)
+    with torch.no_grad():
+        _, s = forward.predict_with_error_scale(torch.as_tensor(proposed.u[None]))
+    proven = float(np.min(np.linalg.norm(X - proposed.predicted_x, axis=1)) - np.linalg.norm(ctx.beta * s.numpy()[0]))
+    target = Expansion(Expansion.Config(), PluginContext(rng=np.random.default_rng(0))).propose(
+        _context(forward, inverse, U, X, np.random.default_rng(6))
+    )
+    assert not isinstance(target, CommandProposal)  # without the option: the (5.83) target
+    assert proven > Expansion._target_lower_bound(_context(forward, inverse, U, X, np.random.default_rng(6)), target)
+    assert not explorer._pending_n  # not scored as a share-driven expansion step
+
+    # a target whose proven gain is larger keeps its (5.83) step
+    explorer = Expansion(Expansion.Config(command_bound_steps=True), PluginContext(rng=np.random.default_rng(0)))
+    explorer._target_lower_bound = lambda ctx, target: np.inf  # type: ignore[method-assign]
+    kept = explorer.propose(_context(forward, inverse, U, X, np.random.default_rng(6)))
+    np.testing.assert_array_equal(kept, target)

@@ -31,6 +31,13 @@ An expansion step therefore chooses a *command*, not a target (:class:`CommandPr
 5. the choice: the candidate whose predicted outcome ``phi(u)`` lies farthest from the reached
    configurations ``D_X`` (the predicted gain in fill distance).
 
+Optionally (``command_bound_steps``; off by default) every (5.83) step competes with the best candidate
+command by the lower bound (5.53) of a command, ``dist(phi(u), D_X) - ||beta s(u) + f||``: the one with
+the larger proven gain in fill distance is applied. Where the forward map is flat (a joint limit),
+``pi`` cannot be trained towards the targets beside it (the gradient through the model vanishes) and
+(5.83)'s best proven gain stays near zero for hundreds of rows (docs/results.md); a command step does
+not need ``pi`` to get there first. Such steps are not scored for the share.
+
 How often: a share ``p`` of the proposals are expansions (the rest are (5.83)); ``p`` follows
 the recent expansions' success, i.e. whether their outcomes landed at least ``max(d_T, c)``
 from every earlier outcome (scored when the next batch begins, so several expansion steps may share
@@ -104,6 +111,13 @@ class Expansion:
             description="how a candidate is ranked: 'predicted' = distance of its predicted outcome from the data; "
             "'lower-bound' = that distance minus its error bound ||beta s(u) + f|| (the fill-distance lower "
             "bound (5.53) of a command: the gain surely made)",
+        )
+        command_bound_steps: bool = Field(
+            False,
+            description="before each (5.83) step, rank the expansion candidates by the lower bound (5.53) of a "
+            "command, dist(phi(u), D_X) - ||beta s(u) + f||, and apply the best one instead of pi(x*) when its "
+            "bound beats the (5.83) target's own (5.53), dist(x*, D_X) - eps(x*): the step with the larger proven "
+            "gain in fill distance (pi stalls where the forward map is flat, e.g. at a joint limit); off by default",
         )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
@@ -185,18 +199,30 @@ class Expansion:
         self._record_pending(ctx)
         self._accumulator += self.share()
         if self._accumulator >= 1.0 and len(ctx.data_x) > 0:
-            proposal = self._expansion_step(ctx)
-            if proposal is not None:
+            step = self._expansion_step(ctx, gain=self.config.gain)
+            if step is not None:
+                proposal = step[0]
                 self._accumulator -= 1.0
                 self._pending_n.append(len(ctx.data_x))
                 self._pending_u.append(np.asarray(proposal.u, dtype=np.float64).copy())
                 return proposal
         self._accumulator = min(self._accumulator, 1.0)
+        target = trust_region_target(ctx)
+        if self.config.command_bound_steps and len(ctx.data_x) > 0 and not ctx.n_parameters:
+            step = self._expansion_step(ctx, gain="lower-bound")
+            if step is not None and step[1] > self._target_lower_bound(ctx, target):
+                return step[0]  # not scored as an expansion step: the share follows the share-driven ones
         if self.config.share_stalled > 0:  # only the stalled rule reads the (5.83) steps' record
             if self._pending_targets == 0:
                 self._pending_target_start = len(ctx.data_x)
             self._pending_targets += 1
-        return trust_region_target(ctx)
+        return target
+
+    @staticmethod
+    def _target_lower_bound(ctx: ExplorationContext, target: np.ndarray) -> float:
+        """(5.53) at the (5.83) target: ``dist(x*, D_X) - eps(x*)``, the gain ``pi(x*)`` surely makes."""
+        estimate = ctx.estimate(target[None])
+        return float(min_distance(target[None], ctx.filled_points())[0] - estimate.eps[0])
 
     # ------------------------------------------------------------------ expansion step
     def _candidates(self, ctx: ExplorationContext, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,7 +241,10 @@ class Expansion:
         return np.clip(start + size * direction * width * np.sqrt(m), low, high), origin
 
     @torch.no_grad()
-    def _expansion_step(self, ctx: ExplorationContext) -> CommandProposal | None:
+    def _expansion_step(
+        self, ctx: ExplorationContext, gain: Literal["predicted", "lower-bound"]
+    ) -> tuple[CommandProposal, float] | None:
+        """The best candidate command by ``gain`` and its gain (m), or ``None`` if no candidate qualifies."""
         if len(ctx.data_x) == 0:
             return None
         # steps from the inverse's own commands for the reached configurations: the new command stays
@@ -241,12 +270,12 @@ class Expansion:
             mask = preferred(ctx, phi_np)
             if mask.any():
                 keep, cand, phi_np = keep[mask], cand[mask], phi_np[mask]
-        gain = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
-        if self.config.gain == "lower-bound":  # (5.53) for a command: the gain surely made
+        value = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
+        if gain == "lower-bound":  # (5.53) for a command: the gain surely made
             bound = ErrorBound.of(ctx.beta, len(ctx.beta), getattr(ctx, "floor", None))
-            gain = gain - bound.norm(s[torch.as_tensor(keep, device=s.device)]).cpu().numpy()
-        best = int(np.argmax(gain))
-        return CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy())
+            value = value - bound.norm(s[torch.as_tensor(keep, device=s.device)]).cpu().numpy()
+        best = int(np.argmax(value))
+        return CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy()), float(value[best])
 
     @staticmethod
     def _allowed_by_history(ctx: ExplorationContext, phi: np.ndarray) -> np.ndarray:
