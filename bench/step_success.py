@@ -4,7 +4,10 @@ For each run file: per window of rows, the share of (5.83) target steps and of e
 steps whose outcome settled at least ``max(d_T, c)`` from every earlier data outcome (the success
 measure of the ``expansion`` explorer), and with ``--reach R`` the share of settled outcomes farther
 than ``R`` from the origin (on sim-arm, R = 0.67 m: the hand within 2.5 cm of full reach, the elbow
-at its 5 degree limit). ``--plot OUT.png --at N`` draws each run's data outcomes and X_c at N points.
+at its 5 degree limit). ``proven_gain_median``: the median over a window's (5.83) steps of the gain in
+fill distance the step's own bound promised, (5.53) ``dist(x*, earlier outcomes) - eps(x*)`` (the
+stored estimate of the target), in metres: near 0 the explorer has no target it can surely reach
+away from the data (it stalls). ``--plot OUT.png --at N`` draws each run's data outcomes and X_c at N points.
 
 Usage: ``python bench/step_success.py RUN.h5 [RUN.h5 ...] [--reach 0.67] [--json OUT] [--plot OUT --at 300]``
 (read-only).
@@ -31,15 +34,26 @@ def novelty(x: np.ndarray, settled: np.ndarray) -> np.ndarray:
     return out
 
 
+def proven_gain(targets: np.ndarray, x: np.ndarray, settled: np.ndarray, estimate: np.ndarray) -> np.ndarray:
+    """(5.53) at each row's target: its distance from the earlier settled outcomes minus its stored estimate."""
+    out = np.full(len(x), np.nan)
+    for i in range(1, len(x)):
+        earlier = x[:i][settled[:i]]
+        if len(earlier) and np.all(np.isfinite(targets[i])):
+            out[i] = float(np.min(np.linalg.norm(earlier - targets[i], axis=1))) - float(estimate[i])
+    return out
+
+
 def step_success(path: Path, reach: float | None) -> dict:
     from aiml.store.runfile import RunFile
     from aiml.store.schema import Phase
 
     with RunFile.open(path) as run:
-        rows, method = run.samples(), run.config["method"]
+        rows, method, metrics = run.samples(), run.config["method"], run.metrics()
     threshold = max(float(method.get("target_separation", 0.02)), float(method.get("c", 0.02)))
     x, settled, phase = rows["x"], rows["settled"].astype(bool), rows["phase"]
     ok = novelty(x, settled) >= threshold
+    proven = proven_gain(rows["target"], x, settled, metrics["target_estimate"][: len(x)])
     windows = []
     for lo, hi in WINDOWS:
         if lo >= len(x):
@@ -50,6 +64,7 @@ def step_success(path: Path, reach: float | None) -> dict:
             "rows": [lo, min(hi, len(x))],
             "target_steps": int(target.sum()),
             "target_success": round(float(ok[part][target].mean()), 3) if target.any() else None,
+            "proven_gain_median": round(float(np.nanmedian(proven[part][target])), 4) if target.any() else None,
             "expansion_steps": int(command.sum()),
             "expansion_success": round(float(ok[part][command].mean()), 3) if command.any() else None,
         }
