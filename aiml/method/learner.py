@@ -51,6 +51,11 @@ if TYPE_CHECKING:  # the learner's inputs: importing aiml.method imports nothing
 PHASE_U0, PHASE_BOOTSTRAP, PHASE_EXPLORE, PHASE_COMMAND = Phase.U0, Phase.BOOTSTRAP, Phase.EXPLORE, Phase.COMMAND
 
 
+#: ``k`` of ``method.adaptive_noise`` before the first noisy row: a cautious start (on a robot too), which
+#: the rule raises to 1 within a few rows where the configured noise moves the outcome less than ``d_X``.
+INITIAL_NOISE_SCALE = 0.25
+
+
 def antagonistic_noise(
     rng: np.random.Generator, m: int, pairs: Sequence[tuple[int, int]], sigma_common: float, sigma_opposite: float
 ) -> np.ndarray:
@@ -123,6 +128,8 @@ class ActiveLearner:
             self.explore_grid = self.space.to_explorer(self.explore_grid)
         self.explorer_rng = plugins.streams["explorer"][0]
         self.noise_rng = plugins.streams["noise"][0]
+        self.noise_scale = INITIAL_NOISE_SCALE if method.adaptive_noise else 1.0  # k of method.adaptive_noise
+        self._noisy_rows: set[int] = set()  # rows proposed with noise and not yet told
         self.data_u: list[np.ndarray] = []
         self.data_x: list[np.ndarray] = []
         self.data_p: list[np.ndarray] = []  # the task parameters of each data row (k = 0: empty rows)
@@ -322,9 +329,24 @@ class ActiveLearner:
                 self.method.noise_opposite,
             )
             limits = self.plugins.problem.limits
-            u = np.clip(u + noise, limits.low_array, limits.high_array)
+            u = np.clip(u + self.noise_scale * noise, limits.low_array, limits.high_array)
             phase = PHASE_BOOTSTRAP
+            self._noisy_rows.add(row_index)
         return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start, self._parameters(row))
+
+    def _adapt_noise(self, x: np.ndarray, target: np.ndarray) -> None:
+        """``method.adaptive_noise``: ``k <- min(1, k sqrt(d_X / miss))`` after a settled noisy row.
+
+        Why (sim-arm, docs/results.md 2026-12-21): the thesis's noise, set by hand for its arm, moved
+        sim-arm's hand 12-25 cm (median) from the bootstrap's targets against the explorer's step
+        ``d_X = 10`` cm, and on some seeds put 42-47 % of the bootstrap's outcomes on the elbow's
+        extension limit, where those runs stayed. Adapting from the full noise down was too late (the
+        first rows decide); starting at a quarter and growing while the outcomes stay within ``d_X``
+        kept the share at or below 19 % on 9 of 9 seeds. The square root damps the update.
+        """
+        miss = float(np.linalg.norm(x - target))
+        if np.isfinite(miss) and miss > 0:
+            self.noise_scale = min(1.0, self.noise_scale * float(np.sqrt(self.method.trust_radius / miss)))
 
     def bootstrap_parameters(self, row_index: int) -> np.ndarray:
         """``p*`` of bootstrap row ``row_index`` (thesis 6.1's noisy start, extended to 5.6): the levels in turn.
@@ -386,6 +408,11 @@ class ActiveLearner:
 
     def _add_row(self, u: np.ndarray, target: np.ndarray, outcome: Outcome, parameters: np.ndarray | None) -> bool:
         """Record one row; a settled outcome (or any, without ``skip_unsettled``) joins the data (True)."""
+        if self.n_rows in self._noisy_rows:
+            self._noisy_rows.discard(self.n_rows)
+            if self.method.adaptive_noise and outcome.settled:
+                x = np.asarray(outcome.x, dtype=np.float64).reshape(-1)[: self.d]
+                self._adapt_noise(x, np.asarray(target, dtype=np.float64).reshape(-1)[: self.d])
         self.n_rows += 1
         p = self.default_parameters if parameters is None else np.asarray(parameters, dtype=np.float64).reshape(-1)
         if self.k and p.size != self.k:
@@ -474,6 +501,7 @@ class ActiveLearner:
             "beta": self.beta.tolist(),
             "beta_explore": self.beta_explore.tolist(),
             "floor": self.floor.tolist(),
+            "noise_scale": self.noise_scale,
         }
         return states, extra
 
@@ -489,6 +517,8 @@ class ActiveLearner:
             self.plugins.plant.load_state_dict(states["plant"])
         self.explorer_rng.bit_generator.state = extra["rng_explorer"]
         self.noise_rng.bit_generator.state = extra["rng_noise"]
+        self.noise_scale = float(extra.get("noise_scale", 1.0))
+        self._noisy_rows = set()
         in_data = rows["in_data"][:n]
         self.data_u = list(rows["u"][:n][in_data])
         self.data_x = list(rows["x"][:n][in_data])

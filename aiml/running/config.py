@@ -124,6 +124,13 @@ class MethodConfig(StrictModel):
         1 / 15, ge=0, le=1, description="sigma_1: noise common to an antagonistic pair (u units)"
     )
     noise_opposite: float = Field(1 / 30, ge=0, le=1, description="sigma_2: noise opposite within a pair (u units)")
+    adaptive_noise: bool = Field(
+        False,
+        description="start the bootstrap noise at a quarter of sigma_1, sigma_2 and scale it by k (-) after each "
+        "settled noisy row: k <- min(1, k sqrt(d_X / miss)), miss = the outcome's distance from its target (x "
+        "units), so the bootstrap moves the outcome about as far as the explorer's step d_X; sigma_1, sigma_2 "
+        "stay the largest noise",
+    )
     integral_grid: int = Field(30, ge=2, le=2000, description="points per x dimension of the training grid (5.80)")
     explore_grid: int = Field(100, ge=2, le=5000, description="points per x dimension of the exploration grid")
     parameter_levels: int = Field(

@@ -269,3 +269,38 @@ def test_sim_arm_resume_is_bit_identical_also_with_a_replayed_row(tmp_path):
         del run.h5["checkpoints"][f"{7:08d}"]
         run.h5.flush()
     _resume_replays_to_the_full_run(tmp_path, restored=6, total=9)  # the rows after the resume included
+
+
+def test_adaptive_bootstrap_noise_starts_small_follows_the_misses_and_survives_a_resume(tmp_path, fast_raw):
+    """``method.adaptive_noise``: ``k`` starts at a quarter, ``k <- min(1, k sqrt(d_X / miss))`` after each
+    settled noisy row, kept in the checkpoint: N + resume equals the uninterrupted run; the rule on its own
+    numbers."""
+    from aiml.method.learner import INITIAL_NOISE_SCALE
+
+    fast_raw["method"] = {**fast_raw["method"], "n_noisy": 9, "adaptive_noise": True}
+    _run(fast_raw, tmp_path / "full.h5", 12)
+    _run(fast_raw, tmp_path / "half.h5", 5)
+    session = reopen(tmp_path / "half.h5", writable=True, budget=12)
+    try:
+        scale_at_5 = session.learner.noise_scale
+        explore(session)
+    finally:
+        session.close()
+    full, _ = _rows(tmp_path / "full.h5")
+    _assert_same_rows(full, _rows(tmp_path / "half.h5")[0], 12)
+    plain = {**fast_raw, "method": {**fast_raw["method"], "adaptive_noise": False}}
+    _run(plain, tmp_path / "plain.h5", 12)
+    assert not np.array_equal(_rows(tmp_path / "plain.h5")[0]["u"][:12], full["u"][:12])
+
+    session = reopen(tmp_path / "full.h5", writable=False)
+    try:
+        learner = session.learner
+        d_x = float(learner.method.trust_radius)
+        assert 0 < scale_at_5 <= 1 and scale_at_5 != INITIAL_NOISE_SCALE  # four noisy rows moved it
+        learner.noise_scale = 1.0
+        learner._adapt_noise(np.array([4 * d_x, 0.0]), np.zeros(2))  # a miss of 4 d_X halves the noise
+        assert learner.noise_scale == 0.5
+        learner._adapt_noise(np.array([d_x / 16, 0.0]), np.zeros(2))  # a small miss raises it, at most to 1
+        assert learner.noise_scale == 1.0
+    finally:
+        session.close()
