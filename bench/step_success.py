@@ -37,7 +37,7 @@ def novelty(x: np.ndarray, settled: np.ndarray) -> np.ndarray:
 def proven_gain(targets: np.ndarray, x: np.ndarray, settled: np.ndarray, estimate: np.ndarray) -> np.ndarray:
     """(5.53) at each row's target: its distance from the earlier settled outcomes minus its stored estimate."""
     out = np.full(len(x), np.nan)
-    for i in range(1, len(x)):
+    for i in range(1, min(len(x), len(estimate))):  # a run being written may have fewer metrics rows
         earlier = x[:i][settled[:i]]
         if len(earlier) and np.all(np.isfinite(targets[i])):
             out[i] = float(np.min(np.linalg.norm(earlier - targets[i], axis=1))) - float(estimate[i])
