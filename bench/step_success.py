@@ -24,23 +24,28 @@ import numpy as np
 WINDOWS = ((22, 60), (60, 100), (100, 150), (150, 200), (200, 300), (300, 400), (400, 600), (600, 1200))
 
 
-def novelty(x: np.ndarray, settled: np.ndarray) -> np.ndarray:
-    """Distance of each settled outcome from every earlier settled one (0 for unsettled rows and row 0)."""
-    out = np.zeros(len(x))
-    for i in range(1, len(x)):
+def distance_to_earlier(points: np.ndarray, x: np.ndarray, settled: np.ndarray) -> np.ndarray:
+    """Distance of row ``i`` of ``points`` from the settled outcomes of rows ``< i`` (NaN where there are
+    none or the point is not finite)."""
+    out = np.full(len(points), np.nan)
+    for i in range(1, len(points)):
         earlier = x[:i][settled[:i]]
-        if settled[i] and len(earlier):
-            out[i] = float(np.min(np.linalg.norm(earlier - x[i], axis=1)))
+        if len(earlier) and np.all(np.isfinite(points[i])):
+            out[i] = float(np.min(np.linalg.norm(earlier - points[i], axis=1)))
     return out
 
 
+def novelty(x: np.ndarray, settled: np.ndarray) -> np.ndarray:
+    """Distance of each settled outcome from every earlier settled one (0 for unsettled rows and row 0)."""
+    return np.where(settled, np.nan_to_num(distance_to_earlier(x, x, settled), nan=0.0), 0.0)
+
+
 def proven_gain(targets: np.ndarray, x: np.ndarray, settled: np.ndarray, estimate: np.ndarray) -> np.ndarray:
-    """(5.53) at each row's target: its distance from the earlier settled outcomes minus its stored estimate."""
+    """(5.53) at each row's target: its distance from the earlier settled outcomes minus its stored estimate
+    (NaN beyond the metrics rows: a run being written may have fewer)."""
+    n = min(len(x), len(estimate))
     out = np.full(len(x), np.nan)
-    for i in range(1, min(len(x), len(estimate))):  # a run being written may have fewer metrics rows
-        earlier = x[:i][settled[:i]]
-        if len(earlier) and np.all(np.isfinite(targets[i])):
-            out[i] = float(np.min(np.linalg.norm(earlier - targets[i], axis=1))) - float(estimate[i])
+    out[:n] = distance_to_earlier(targets[:n], x[:n], settled[:n]) - estimate[:n]
     return out
 
 

@@ -129,7 +129,7 @@ class ActiveLearner:
         self.explorer_rng = plugins.streams["explorer"][0]
         self.noise_rng = plugins.streams["noise"][0]
         self.noise_scale = INITIAL_NOISE_SCALE if method.adaptive_noise else 1.0  # k of method.adaptive_noise
-        self._noisy_rows: set[int] = set()  # rows proposed with noise and not yet told
+        self._noisy_rows: set[int] = set()  # adaptive_noise: rows proposed with noise and not yet told
         self.data_u: list[np.ndarray] = []
         self.data_x: list[np.ndarray] = []
         self.data_p: list[np.ndarray] = []  # the task parameters of each data row (k = 0: empty rows)
@@ -331,7 +331,8 @@ class ActiveLearner:
             limits = self.plugins.problem.limits
             u = np.clip(u + self.noise_scale * noise, limits.low_array, limits.high_array)
             phase = PHASE_BOOTSTRAP
-            self._noisy_rows.add(row_index)
+            if self.method.adaptive_noise:
+                self._noisy_rows.add(row_index)
         return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start, self._parameters(row))
 
     def _adapt_noise(self, x: np.ndarray, target: np.ndarray) -> None:
@@ -408,9 +409,9 @@ class ActiveLearner:
 
     def _add_row(self, u: np.ndarray, target: np.ndarray, outcome: Outcome, parameters: np.ndarray | None) -> bool:
         """Record one row; a settled outcome (or any, without ``skip_unsettled``) joins the data (True)."""
-        if self.n_rows in self._noisy_rows:
+        if self.n_rows in self._noisy_rows:  # only with method.adaptive_noise
             self._noisy_rows.discard(self.n_rows)
-            if self.method.adaptive_noise and outcome.settled:
+            if outcome.settled:
                 x = np.asarray(outcome.x, dtype=np.float64).reshape(-1)[: self.d]
                 self._adapt_noise(x, np.asarray(target, dtype=np.float64).reshape(-1)[: self.d])
         self.n_rows += 1
