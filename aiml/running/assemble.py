@@ -25,6 +25,7 @@ from aiml.running.config import (
     RunSection,
     deep_merge,
     format_validation_error,
+    with_older_runs_values,
 )
 from aiml.types import Box
 
@@ -87,11 +88,16 @@ def _plant_defaults(
 def resolve(raw: dict[str, Any], apply_plant_defaults: bool = True) -> Resolved:
     """Validate ``raw`` (file + ``--set`` + CLI merged) into a :class:`Resolved` config.
 
-    With ``apply_plant_defaults=False`` (resuming a run whose stored config is complete)
-    the plant's defaults are not consulted.
+    With ``apply_plant_defaults=False`` (a stored config: resuming a run, or comparing one with a
+    sweep's plan) the plant's defaults are not consulted, and a field the stored config lacks
+    takes the value it declares for older runs (:func:`aiml.running.config.older_runs`), else its default.
     """
     names = {role: str(raw.get(role, {}).get("name", DEFAULT_PLUGINS[role])) for role in PLUGIN_SECTIONS}
     classes = {role: registry.load(role, names[role]) for role in PLUGIN_SECTIONS}
+    if not apply_plant_defaults:
+        models: dict[str, type[BaseModel]] = {"run": RunSection, "method": MethodConfig}
+        models.update({role: classes[role].Config for role in PLUGIN_SECTIONS})
+        raw = {**raw, **{s: with_older_runs_values(m, raw.get(s, {})) for s, m in models.items()}}
     plant_options = {k: v for k, v in raw.get("plant", {}).items() if k != "name"}
     plant_config = _validate(classes["plant"].Config, plant_options, "plant")
     merged = dict(raw)

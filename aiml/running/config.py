@@ -214,6 +214,33 @@ def parse_assignment(text: str) -> tuple[list[str], Any]:
     return path, value
 
 
+#: Key of a field's ``json_schema_extra``: the value that reproduces the runs made before the field existed.
+OLDER_RUNS_KEY = "value_in_older_runs"
+
+
+def older_runs(value: Any) -> dict[str, Any]:
+    """``json_schema_extra`` of a field added with a default that changes results: the value older runs had.
+
+    A stored config that lacks the field (a run file made by an aiml or plugin from before it)
+    resolves to ``value`` instead of the default, so ``aiml resume`` and ``aiml sweep`` go on with
+    such a run as it was made, and a sweep whose plan has the new default calls it a different
+    config instead of mixing the two in one run. New runs get the default. A field added *off* by
+    default needs none of this: its default is what older runs did. Example:
+    ``Field(True, description=..., json_schema_extra=older_runs(False))``.
+    """
+    return {OLDER_RUNS_KEY: value}
+
+
+def with_older_runs_values(model: type[BaseModel], data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` (a stored section) with each absent field of ``model`` that declares :func:`older_runs` filled in."""
+    filled = dict(data)
+    for name, info in model.model_fields.items():
+        extra = info.json_schema_extra
+        if name not in filled and isinstance(extra, dict) and OLDER_RUNS_KEY in extra:
+            filled[name] = extra[OLDER_RUNS_KEY]
+    return filled
+
+
 def deep_merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
     """A copy of ``base`` with ``update`` merged in, recursively for nested tables."""
     out = copy.deepcopy(base)

@@ -22,7 +22,7 @@ from typing import Any
 
 from aiml.errors import RunFileError, UsageError
 from aiml.running.sweep.spec import PlannedRun, SweepSpec
-from aiml.running.sweep.task import RunTask, config_differences, mismatch_message
+from aiml.running.sweep.task import RunTask, config_differences, mismatch_message, stored_as_resolved
 
 INDEX_SCHEMA = "aiml-sweep"
 INDEX_VERSION = 1
@@ -154,7 +154,7 @@ def state_of(task: RunTask) -> str:
             checkpoints, evaluations = run.checkpoints(), run.evaluations()
     except RunFileError:
         return "partial"  # damaged: the worker's resume says what is wrong
-    differences = config_differences(stored, task.config)
+    differences = config_differences(stored_as_resolved(stored), task.config)
     if differences:
         raise UsageError(mismatch_message(path, differences))
     complete = n_rows >= task.budget and bool(checkpoints) and checkpoints[-1] == n_rows

@@ -84,6 +84,21 @@ def config_differences(stored: dict[str, Any], planned: dict[str, Any], limit: i
     return out[:limit] + ([f"... {len(out) - limit} more"] if len(out) > limit else [])
 
 
+def stored_as_resolved(stored: dict[str, Any]) -> dict[str, Any]:
+    """A run file's config as resuming it would resolve it (fields added since filled in), to compare with a plan.
+
+    A config that no longer resolves (a plugin gone, a field renamed) is compared as stored, so the
+    difference is named instead of raising here.
+    """
+    from aiml.errors import AimlError
+    from aiml.running.assemble import resolve
+
+    try:
+        return resolve(stored, apply_plant_defaults=False).as_dict()
+    except AimlError:
+        return stored
+
+
 def mismatch_message(path: Path, differences: list[str]) -> str:
     return (
         f"{str(path)!r} was made with another config ({'; '.join(differences)}); "
@@ -153,7 +168,7 @@ def _open(task: RunTask, path: Path) -> tuple[Any, int]:
         return create(resolve(config), path), 0
     with RunFile.open(path) as run:
         stored, n_rows = run.config, run.n_rows
-    differences = config_differences(stored, task.config)
+    differences = config_differences(stored_as_resolved(stored), task.config)
     if differences:
         raise UsageError(mismatch_message(path, differences))
     return reopen(path, writable=True, budget=max(task.budget, n_rows)), n_rows

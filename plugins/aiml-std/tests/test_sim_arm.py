@@ -202,6 +202,37 @@ def test_relaxed_arm_hangs_near_the_bottom():
     assert np.linalg.norm(short.x - hand) < 0.08
 
 
+#: A command whose joints are still by 2 s (the elbow pinned at its flexion limit) while two activations
+#: drift with a creeping ``l_CE`` for ~15 s: it misses the 6 s hold (a row of a sim-arm run, 2026-12-21).
+PINNED_AT_LIMIT = (0.364, 0.0, 0.239, 0.0, 0.193, 0.0)
+
+
+def test_a_still_arm_that_misses_the_hold_is_settled_at_its_stable_fixed_point():
+    """The fixed-point test at max_time: the outcome is the equilibrium a long hold reaches, not thrown away."""
+    u = np.array(PINNED_AT_LIMIT)
+    old = simulate(u, rest_state(), None, SimSettings(max_time=6.0, fixed_point_at_timeout=False))
+    assert not old.settled  # the hold alone: unsettled
+    new = simulate(u, rest_state(), None, SimSettings(max_time=6.0))
+    assert new.settled and new.fixed_point and new.polished and np.isnan(new.t_settle)
+    assert new.t == pytest.approx(6.0)
+    long = simulate(u, rest_state(), None, SimSettings(max_time=60.0, fixed_point_at_timeout=False))
+    assert long.settled and not long.fixed_point and long.t_settle > 6.0
+    # the same equilibrium: the long hold's integrated state (its own polish is refused) to the solver's tolerance
+    np.testing.assert_allclose(new.q, long.q, atol=1e-6)
+    assert np.linalg.norm(hand_position(new.q) - hand_position(long.q)) < 1e-6
+    assert np.max(np.abs(rhs(derive(), new.y, u))) < 1e-9
+    # through the plugin: settled, and the switch is a plant field
+    assert make(workers=1).apply(u).settled
+    assert not make(workers=1, fixed_point_at_timeout=False).apply(u).settled
+
+
+def test_an_arm_still_swinging_at_max_time_stays_unsettled():
+    """The test refuses a state still far from its fixed point: u = 0 swings for ~13 s."""
+    for max_time in (2.0, 4.0, 6.0):
+        res = simulate(np.zeros(6), rest_state(), None, SimSettings(max_time=max_time))
+        assert not res.settled and not res.fixed_point
+
+
 # ---------------------------------------------------------------------------------------------- implementation
 
 

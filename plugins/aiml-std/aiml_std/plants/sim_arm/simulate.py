@@ -10,9 +10,18 @@ by the worker pool of :class:`~.plant.SimArm`, and the hook for the reachable-se
    (``da/dt`` from the solver's last ``f`` where it keeps one, Radau and the explicit methods; else
    the mean rate over the step, which costs no extra RHS call); once both have held at every step
    for ``hold`` simulated seconds the arm counts as settled (``max_step <= hold / 4`` by default, so
-   a hold spans several checks); if ``max_time`` passes first the result is unsettled: e.g. the
-   slowly decaying swing of a nearly relaxed arm (``u = 0`` needs ~13 s), or a muscle whose CE
-   creeps at almost no force with a slack tendon or far on its ascending limb;
+   a hold spans several checks); if ``max_time`` passes first, the **fixed-point test** decides
+   (``fixed_point_at_timeout``, default on): Newton on the static equilibrium from the final state
+   (:func:`stable_fixed_point`); if it lands within :data:`POLISH_RADIUS_Q` of the joints on a
+   fixed point whose linearisation is stable (every eigenvalue of the Jacobian with negative real
+   part), that fixed point is the outcome and the result counts as settled (``fixed_point=True``).
+   Why: most commands that miss the hold do so while the joints are already still, pinned at a
+   joint limit or held by a muscle whose CE creeps at almost no force with a slack tendon, the
+   activations drifting slowly with ``l_CE`` (measured on 3 sim-arm runs, 2026-12-21: all of 40
+   such commands settled by 120 s, their hand within 0.55 mm of where it was at 6 s, and the fixed
+   point equal to the 120 s equilibrium to better than 1e-4 mm; docs/sim-arm.md). A command still moving at
+   ``max_time`` (the slowly decaying swing of a nearly relaxed arm: ``u = 0`` needs ~13 s) fails
+   the test and stays unsettled;
 3. **polish** (optional, default on): a settled state is still a little off the fixed point (a
    velocity of 1e-3 rad/s decays with time constants of ~0.1 s: ~1e-4 rad). Newton steps on the
    reduced static equilibrium (:mod:`.statics`) from there land on the exact equilibrium the
@@ -43,6 +52,7 @@ import numpy as np
 import scipy.integrate as si
 from pydantic import BaseModel, ConfigDict, Field
 
+from aiml.running.config import older_runs
 from aiml_std.plants.sim_arm.dynamics import ACT, DQ, LCE, N_STATE, jacobian, rhs_single
 from aiml_std.plants.sim_arm.params import ArmConstants, ArmParams, derive
 from aiml_std.plants.sim_arm.skeleton import hand
@@ -57,6 +67,12 @@ POLISH_RADIUS_Q = 0.02
 #: Newton polish: largest accepted move of ``l_CE`` (in ``l_CE,opt``); large because a muscle with a slack
 #: tendon still shortens slowly (at ~0 force) when the joints are already still: it is taut at the fixed point.
 POLISH_RADIUS_LCE = 0.3
+#: Fixed-point test at ``max_time``: largest accepted move of ``l_CE`` (in ``l_CE,opt``). Wider than the polish's:
+#: a slack muscle creeps up to ~0.35 ``l_CE,opt`` at ~0 force while the joints stay within 0.015 rad (measured on the
+#: commands of 3 sim-arm runs that missed the 6 s hold); the joint radius, which bounds the outcome, stays.
+FIXED_POINT_RADIUS_LCE = 1.0
+#: Fixed-point test: Newton iterations allowed (a creeping muscle's ``l_CE`` can take ~100 damped steps).
+FIXED_POINT_MAX_ITER = 200
 #: Newton polish: stop when the largest step (units of ``statics.X_SCALE``) is below this.
 POLISH_TOL = 1e-13
 
@@ -86,6 +102,14 @@ class SimSettings(BaseModel):
     da_tol: float = Field(1e-3, gt=0, description="equilibrium threshold on every activation rate |da/dt| (1/s)")
     max_step: float | None = Field(None, gt=0, description="largest solver step (s); default hold / 4")
     polish: bool = Field(True, description="refine a settled state to the exact fixed point by Newton steps")
+    fixed_point_at_timeout: bool = Field(
+        True,
+        description="when the hold is not complete at max_time, report the exact equilibrium if Newton from the "
+        "final state finds a linearly stable fixed point within 0.02 rad of the joints (counts as settled; "
+        "docs/sim-arm.md); false: every such outcome is unsettled (the behaviour before 2026-12-21, and what a "
+        "run file made before then resumes with)",
+        json_schema_extra=older_runs(False),
+    )
     record_trajectory: bool = Field(False, description="keep the states at every solver step")
 
 
@@ -100,6 +124,8 @@ class SimResult:
         settled: whether the thresholds held for ``hold`` seconds before ``max_time``.
         t_settle: start of the final hold (s), the time from which the arm stayed still (nan if unsettled).
         polished: whether the Newton polish replaced the integrated state.
+        fixed_point: whether the hold was incomplete at ``max_time`` and the fixed-point test made the
+            outcome settled (``t_settle`` is then nan).
         n_steps, n_rhs, n_jac: solver statistics (steps taken; RHS and Jacobian evaluations).
         message: ``""``, or why the integration stopped early (solver failure).
         times, states: the trajectory ``(T,)``, ``(T, 16)`` when recorded (else ``None``).
@@ -111,6 +137,7 @@ class SimResult:
     settled: bool
     t_settle: float = math.nan
     polished: bool = False
+    fixed_point: bool = False
     n_steps: int = 0
     n_rhs: int = 0
     n_jac: int = 0
@@ -171,6 +198,25 @@ def polish(C: ArmConstants, y: np.ndarray, u: Command) -> np.ndarray | None:
     radius = np.concatenate(([POLISH_RADIUS_Q] * 2, POLISH_RADIUS_LCE * C.l_opt))
     x = solve_static(C, np.concatenate((y[0:2], y[LCE])), u, tol=POLISH_TOL, radius=radius)
     return None if x is None else state_from_static(C, x, u)
+
+
+def stable_fixed_point(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+    """The stable fixed point ``(16,)`` the unsettled state ``y`` converges to, or ``None`` (module docstring, 2).
+
+    Newton from ``y`` may move the joints at most :data:`POLISH_RADIUS_Q` and ``l_CE`` at most
+    :data:`FIXED_POINT_RADIUS_LCE`; the fixed point counts only if every eigenvalue of the full Jacobian
+    there has a negative real part (an attractor, assumption 3.10), so a saddle or a swing far from its
+    rest point is refused.
+    """
+    radius = np.concatenate(([POLISH_RADIUS_Q] * 2, FIXED_POINT_RADIUS_LCE * C.l_opt))
+    x = solve_static(
+        C, np.concatenate((y[0:2], y[LCE])), u, tol=POLISH_TOL, max_iter=FIXED_POINT_MAX_ITER, radius=radius
+    )
+    if x is None:
+        return None
+    fixed = state_from_static(C, x, u)
+    stable = bool(np.max(np.linalg.eigvals(jacobian(C, fixed, u)).real) < 0.0)
+    return fixed if stable else None
 
 
 def simulate(
@@ -236,6 +282,10 @@ def simulate(
         fixed = polish(C, y_end, u)
         if fixed is not None:
             result.y, result.polished = fixed, True
+    elif not settled and s.fixed_point_at_timeout and solver.status != "failed" and np.all(np.isfinite(y_end)):
+        fixed = stable_fixed_point(C, y_end, u)
+        if fixed is not None:
+            result.y, result.polished, result.settled, result.fixed_point = fixed, True, True, True
     result.n_rhs, result.n_jac = counts["rhs"], counts["jac"]
     if states is not None:
         result.times, result.states = np.asarray(times), np.stack(states)
