@@ -96,7 +96,9 @@ class SimSettings(BaseModel):
         description="absolute tolerances of the state groups (q rad, dq rad/s, l_CE m, a -); with rtol 1e-6 they "
         "cost 20 % fewer RHS calls than 10x tighter ones, and the polish makes the outcome independent of them",
     )
-    max_time: float = Field(6.0, gt=0, description="longest simulated hold (s); past it the outcome is unsettled")
+    max_time: float = Field(
+        6.0, gt=0, description="longest simulated hold (s); past it the fixed-point test decides, else unsettled"
+    )
     hold: float = Field(0.2, gt=0, description="how long the thresholds must hold for equilibrium (simulated s)")
     dq_tol: float = Field(1e-3, gt=0, description="equilibrium threshold on every joint velocity |dq| (rad/s)")
     da_tol: float = Field(1e-3, gt=0, description="equilibrium threshold on every activation rate |da/dt| (1/s)")
@@ -106,7 +108,8 @@ class SimSettings(BaseModel):
         True,
         description="when the hold is not complete at max_time, report the exact equilibrium if Newton from the "
         "final state finds a linearly stable fixed point within 0.02 rad of the joints (counts as settled; "
-        "docs/sim-arm.md); false: every such outcome is unsettled (the behaviour before 2026-12-21, and what a "
+        "docs/sim-arm.md; held commands only, the closed-loop hold of hybrid control keeps the hold test alone); "
+        "false: every such outcome is unsettled (the behaviour before 2026-12-21, and what a "
         "run file made before then resumes with)",
         json_schema_extra=older_runs(False),
     )
