@@ -22,6 +22,7 @@ import numpy as np
 def start_dependence(path: Path) -> dict[str, object]:
     from aiml.protocols import PluginContext
     from aiml.running import registry
+    from aiml.running.assemble import resolve
     from aiml.store.runfile import RunFile
 
     with RunFile.open(path, writable=False) as run:
@@ -29,11 +30,10 @@ def start_dependence(path: Path) -> dict[str, object]:
         samples = run.samples()
     in_data = np.asarray(samples["in_data"], dtype=bool)
     commands, outcomes = samples["u"][in_data], samples["x"][in_data]
-    plant_config = dict(config["plant"])
-    name = plant_config.pop("name")
-    plant_cls = registry.load("plant", name)
-    plant_config.update(start="rest", workers=1)
-    plant = plant_cls(plant_cls.Config(**plant_config), PluginContext(rng=np.random.default_rng(0)))
+    resolved = resolve(config, apply_plant_defaults=False)  # as the run was made (fields added since: older_runs)
+    plant_cls = registry.load("plant", resolved.config.plant["name"])
+    plant_config = resolved.plugin_configs["plant"].model_copy(update={"start": "rest", "workers": 1})
+    plant = plant_cls(plant_config, PluginContext(rng=np.random.default_rng(0)))
     try:
         fresh = plant.apply_batch(commands)
     finally:

@@ -221,14 +221,17 @@ def test_a_still_arm_that_misses_the_hold_is_settled_at_its_stable_fixed_point()
     np.testing.assert_allclose(new.q, long.q, atol=1e-6)
     assert np.linalg.norm(hand_position(new.q) - hand_position(long.q)) < 1e-6
     assert np.max(np.abs(rhs(derive(), new.y, u))) < 1e-9
-    # through the plugin: settled, and the switch is a plant field
-    assert make(workers=1).apply(u).settled
+    # through the plugin: settled, recorded per row, and the switch is a plant field
+    outcome = make(workers=1).apply(u)
+    assert outcome.settled and bool(outcome.extras["fixed_point"])
+    assert not bool(make(workers=1).apply(np.array(U0)).extras["fixed_point"])  # the hold alone settles u0
     assert not make(workers=1, fixed_point_at_timeout=False).apply(u).settled
 
 
 def test_an_arm_still_swinging_at_max_time_stays_unsettled():
-    """The test refuses a state still far from its fixed point: u = 0 swings for ~13 s."""
-    for max_time in (2.0, 4.0, 6.0):
+    """The test refuses an arm still moving: u = 0 swings for ~13 s, and at 4.17 and 4.65 s the swing passes within
+    Newton's reach of its rest point (a first version of the test, without the joints' hold, accepted it there)."""
+    for max_time in (2.0, 4.0, 4.17, 4.65, 6.0, 8.0):
         res = simulate(np.zeros(6), rest_state(), None, SimSettings(max_time=max_time))
         assert not res.settled and not res.fixed_point
 

@@ -144,7 +144,13 @@ class SimArm:
             raise PlantError(f"sim-arm: the simulation diverged ({res.message or 'non-finite state'})")
         q = res.y[0:2].copy()
         hand = hand_position(q, self.params)
-        extras: dict[str, Any] = {"q": q, "l_ce": res.l_ce.copy(), "a": res.a.copy(), "hand": hand}
+        extras: dict[str, Any] = {
+            "q": q,
+            "l_ce": res.l_ce.copy(),
+            "a": res.a.copy(),
+            "hand": hand,
+            "fixed_point": np.bool_(res.fixed_point),  # settled by the fixed-point test at max_time
+        }
         if res.message:
             extras["message"] = res.message
         if res.times is not None:

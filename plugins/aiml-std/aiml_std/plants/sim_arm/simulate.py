@@ -12,9 +12,11 @@ by the worker pool of :class:`~.plant.SimArm`, and the hook for the reachable-se
    for ``hold`` simulated seconds the arm counts as settled (``max_step <= hold / 4`` by default, so
    a hold spans several checks); if ``max_time`` passes first, the **fixed-point test** decides
    (``fixed_point_at_timeout``, default on): Newton on the static equilibrium from the final state
-   (:func:`stable_fixed_point`); if it lands within :data:`POLISH_RADIUS_Q` of the joints on a
-   fixed point whose linearisation is stable (every eigenvalue of the Jacobian with negative real
-   part), that fixed point is the outcome and the result counts as settled (``fixed_point=True``).
+   (:func:`stable_fixed_point`) once the joints alone have been still (``|dq| < dq_tol``) for ``hold``
+   seconds; if it lands within :data:`POLISH_RADIUS_Q` of the joints on a fixed point whose
+   linearisation is stable (every eigenvalue of the Jacobian with a negative real part), that fixed
+   point is the outcome (the integrated state with ``polish=False``) and the result counts as
+   settled (``fixed_point=True``).
    Why: most commands that miss the hold do so while the joints are already still, pinned at a
    joint limit or held by a muscle whose CE creeps at almost no force with a slack tendon, the
    activations drifting slowly with ``l_CE`` (measured on 3 sim-arm runs, 2026-12-21: all of 40
@@ -73,6 +75,10 @@ POLISH_RADIUS_LCE = 0.3
 FIXED_POINT_RADIUS_LCE = 1.0
 #: Fixed-point test: Newton iterations allowed (a creeping muscle's ``l_CE`` can take ~100 damped steps).
 FIXED_POINT_MAX_ITER = 200
+#: Fixed-point test: largest real part of the Jacobian's eigenvalues that counts as stable (1/s). A margin below 0
+#: because the finite-difference Jacobian is one-sided at the force-velocity kink (v = 0) and a slack muscle's creep
+#: mode is nearly neutral (-0.016 1/s on the test's command); the margin keeps the sign decision off rounding noise.
+STABILITY_MARGIN = -1e-4
 #: Newton polish: stop when the largest step (units of ``statics.X_SCALE``) is below this.
 POLISH_TOL = 1e-13
 
@@ -175,22 +181,37 @@ def _atol(settings: SimSettings) -> np.ndarray:
 class SettleDetector:
     """The equilibrium test of step 2 (module docstring): still for ``hold`` s of simulated time.
 
-    Fed after every solver step; ``t_enter`` is when the arm last became still (``None`` while moving).
+    Fed after every solver step; ``t_enter`` is when the arm last became still (``None`` while moving),
+    ``t_joints_still`` when the joints alone last became still (``|dq| < dq_tol``; the fixed-point test
+    asks for ``hold`` seconds of it, so that a swing passing its rest point is not taken for rest).
     """
 
     settings: SimSettings
     t_enter: float | None = None
+    t_joints_still: float | None = None
+    t_last: float = 0.0
 
     def still_long_enough(self, t: float, dq: np.ndarray, da: np.ndarray) -> bool:
         """Whether, with joint velocities ``dq`` and activation rates ``da`` at ``t``, the hold is complete."""
         s = self.settings
-        if not (np.max(np.abs(dq)) < s.dq_tol and np.max(np.abs(da)) < s.da_tol):
+        self.t_last = t
+        joints_still = bool(np.max(np.abs(dq)) < s.dq_tol)
+        if not joints_still:
+            self.t_joints_still = None
+        elif self.t_joints_still is None:
+            self.t_joints_still = t
+        if not (joints_still and np.max(np.abs(da)) < s.da_tol):
             self.t_enter = None
         elif self.t_enter is None:
             self.t_enter = t
         elif t - self.t_enter >= s.hold:
             return True
         return False
+
+    @property
+    def joints_held_still(self) -> bool:
+        """Whether the joints have been still (``|dq| < dq_tol``) for the last ``hold`` seconds."""
+        return self.t_joints_still is not None and self.t_last - self.t_joints_still >= self.settings.hold
 
 
 def polish(C: ArmConstants, y: np.ndarray, u: Command) -> np.ndarray | None:
@@ -208,8 +229,8 @@ def stable_fixed_point(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndar
 
     Newton from ``y`` may move the joints at most :data:`POLISH_RADIUS_Q` and ``l_CE`` at most
     :data:`FIXED_POINT_RADIUS_LCE`; the fixed point counts only if every eigenvalue of the full Jacobian
-    there has a negative real part (an attractor, assumption 3.10), so a saddle or a swing far from its
-    rest point is refused.
+    there has a real part below :data:`STABILITY_MARGIN` (an attractor, assumption 3.10), so a saddle is
+    refused. :func:`simulate` calls it only once the joints have been still for ``hold`` seconds.
     """
     radius = np.concatenate(([POLISH_RADIUS_Q] * 2, FIXED_POINT_RADIUS_LCE * C.l_opt))
     x = solve_static(
@@ -218,7 +239,7 @@ def stable_fixed_point(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndar
     if x is None:
         return None
     fixed = state_from_static(C, x, u)
-    stable = bool(np.max(np.linalg.eigvals(jacobian(C, fixed, u)).real) < 0.0)
+    stable = bool(np.max(np.linalg.eigvals(jacobian(C, fixed, u)).real) < STABILITY_MARGIN)
     return fixed if stable else None
 
 
@@ -285,10 +306,12 @@ def simulate(
         fixed = polish(C, y_end, u)
         if fixed is not None:
             result.y, result.polished = fixed, True
-    elif not settled and s.fixed_point_at_timeout and solver.status != "failed" and np.all(np.isfinite(y_end)):
+    elif not settled and s.fixed_point_at_timeout and detector.joints_held_still and np.all(np.isfinite(y_end)):
         fixed = stable_fixed_point(C, y_end, u)
         if fixed is not None:
-            result.y, result.polished, result.settled, result.fixed_point = fixed, True, True, True
+            result.settled = result.fixed_point = True
+            if s.polish:
+                result.y, result.polished = fixed, True
     result.n_rhs, result.n_jac = counts["rhs"], counts["jac"]
     if states is not None:
         result.times, result.states = np.asarray(times), np.stack(states)
