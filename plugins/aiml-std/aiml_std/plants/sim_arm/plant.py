@@ -66,8 +66,9 @@ class SimArm:
         state: the current state ``(16,)``, where the next :meth:`apply` starts with ``start = "previous"``.
 
     About 2 % of uniform random commands miss the 6 s hold; the fixed-point test settles most of them
-    (6 of 7 of 400, docs/sim-arm.md), the rest are reported ``settled=False``. The default bounding box is wider than the thesis's (our arm reaches further
-    up and forward); a run may override it (``method.bounding_box``). The measurements behind both:
+    (6 of 7 of 400, docs/sim-arm.md), the rest are reported ``settled=False``. The default bounding
+    box is wider than the thesis's (our arm reaches further up and forward); a run may override it
+    (``method.bounding_box``). The measurements behind both:
     docs/sim-arm.md, "Known deviations from the thesis's arm".
     """
 
