@@ -2,6 +2,7 @@
 
 from aiml.running.config import (
     DEFAULT_PLUGINS,
+    OLDER_RUNS_KEY,
     PLUGIN_SECTIONS,
     SECTIONS,
     BoxConfig,
@@ -13,12 +14,15 @@ from aiml.running.config import (
     deep_merge,
     format_validation_error,
     load_toml,
+    older_runs,
     parse_assignment,
     set_path,
+    with_older_runs_values,
 )
 
 __all__ = [
     "DEFAULT_PLUGINS",
+    "OLDER_RUNS_KEY",
     "PLUGIN_SECTIONS",
     "SECTIONS",
     "BoxConfig",
@@ -30,6 +34,8 @@ __all__ = [
     "deep_merge",
     "format_validation_error",
     "load_toml",
+    "older_runs",
     "parse_assignment",
     "set_path",
+    "with_older_runs_values",
 ]
