@@ -14,7 +14,7 @@ by the worker pool of :class:`~.plant.SimArm`, and the hook for the reachable-se
    (``fixed_point_at_timeout``, default on): Newton on the static equilibrium from the final state
    (:func:`stable_fixed_point`) once the joints alone have been still (``|dq| < dq_tol``) for ``hold``
    seconds; if it lands within :data:`POLISH_RADIUS_Q` of the joints on a fixed point whose
-   linearisation is stable (every eigenvalue of the Jacobian with a negative real part), that fixed
+   linearisation is stable (every eigenvalue of the Jacobian with real part below :data:`STABILITY_MARGIN`), that fixed
    point is the outcome (the integrated state with ``polish=False``) and the result counts as
    settled (``fixed_point=True``).
    Why: most commands that miss the hold do so while the joints are already still, pinned at a
@@ -219,8 +219,15 @@ def polish(C: ArmConstants, y: np.ndarray, u: Command) -> np.ndarray | None:
 
     ``u`` is the held stimulation or, for a closed loop, the law ``u(l_CE)`` at rest (:mod:`.hold`).
     """
-    radius = np.concatenate(([POLISH_RADIUS_Q] * 2, POLISH_RADIUS_LCE * C.l_opt))
-    x = solve_static(C, np.concatenate((y[0:2], y[LCE])), u, tol=POLISH_TOL, radius=radius)
+    return _newton_fixed_point(C, y, u, POLISH_RADIUS_LCE, max_iter=30)
+
+
+def _newton_fixed_point(
+    C: ArmConstants, y: np.ndarray, u: Command, radius_lce: float, max_iter: int
+) -> np.ndarray | None:
+    """The full state ``(16,)`` of the static equilibrium Newton reaches from ``y`` within the radii, or ``None``."""
+    radius = np.concatenate(([POLISH_RADIUS_Q] * 2, radius_lce * C.l_opt))
+    x = solve_static(C, np.concatenate((y[0:2], y[LCE])), u, tol=POLISH_TOL, max_iter=max_iter, radius=radius)
     return None if x is None else state_from_static(C, x, u)
 
 
@@ -232,13 +239,9 @@ def stable_fixed_point(C: ArmConstants, y: np.ndarray, u: np.ndarray) -> np.ndar
     there has a real part below :data:`STABILITY_MARGIN` (an attractor, assumption 3.10), so a saddle is
     refused. :func:`simulate` calls it only once the joints have been still for ``hold`` seconds.
     """
-    radius = np.concatenate(([POLISH_RADIUS_Q] * 2, FIXED_POINT_RADIUS_LCE * C.l_opt))
-    x = solve_static(
-        C, np.concatenate((y[0:2], y[LCE])), u, tol=POLISH_TOL, max_iter=FIXED_POINT_MAX_ITER, radius=radius
-    )
-    if x is None:
+    fixed = _newton_fixed_point(C, y, u, FIXED_POINT_RADIUS_LCE, FIXED_POINT_MAX_ITER)
+    if fixed is None:
         return None
-    fixed = state_from_static(C, x, u)
     stable = bool(np.max(np.linalg.eigvals(jacobian(C, fixed, u)).real) < STABILITY_MARGIN)
     return fixed if stable else None
 
