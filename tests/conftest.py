@@ -112,20 +112,51 @@ def sim_arm_run(tmp_path_factory):
     return path
 
 
-def explore_then_kill(args: list[str], path: Path, delay: float) -> None:
-    """Start `aiml explore --out PATH ARGS` in a subprocess, wait until its run file exists, then
-    ``delay`` seconds more, and SIGKILL it (the crash the resume tests recover from)."""
+def explore_then_kill(args: list[str], path: Path, after_rows: int, extra_s: float = 0.0) -> bool:
+    """Start `aiml explore --out PATH ARGS` in a subprocess, wait until its run file shows ``after_rows``
+    committed rows, then ``extra_s`` seconds more (to land at varying moments of a point or batch), and
+    SIGKILL it: the crash the resume tests recover from.
+
+    The kill is keyed to the run's progress, not to wall-clock time, so a loaded or an idle machine
+    moves it by at most the reaction time of the poll. Returns whether the SIGKILL ended the process
+    (False: it had finished first, and nothing was interrupted).
+    """
     import signal
     import time
+
+    from aiml.store.runfile import RunFile, RunFileError
 
     proc = subprocess.Popen(
         [sys.executable, "-m", "aiml.cli.main", "explore", "--out", str(path), *args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    deadline = time.time() + 60
-    while time.time() < deadline and not path.exists():
-        time.sleep(0.05)
-    time.sleep(delay)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    try:
+        deadline = time.monotonic() + 300  # only a hung subprocess gets here; the assertion then says so
+        while proc.poll() is None and time.monotonic() < deadline:
+            if path.exists():
+                try:
+                    with RunFile.open(path) as run:  # readers take no lock: the run goes on meanwhile
+                        if run.n_rows >= after_rows:
+                            break
+                except (RunFileError, OSError, KeyError):
+                    pass  # created but not yet initialised, or caught mid-write: look again
+            time.sleep(0.01)
+        if extra_s > 0:
+            time.sleep(extra_s)
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    return proc.returncode == -signal.SIGKILL
+
+
+def kill_mid_run(args: list[str], path: Path, after_rows: int, extra_s: float, attempts: int = 6) -> None:
+    """:func:`explore_then_kill` until a kill lands before the run ends (each retry halves ``after_rows``
+    and drops ``extra_s``), so that a test of the recovery always has something to recover from."""
+    for _ in range(attempts):
+        path.unlink(missing_ok=True)
+        if explore_then_kill(args, path, after_rows, extra_s):
+            return
+        after_rows, extra_s = max(1, after_rows // 2), 0.0
+    raise AssertionError(f"every one of {attempts} SIGKILLs came after `aiml explore {' '.join(args)}` had finished")

@@ -120,7 +120,7 @@ def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
     import subprocess
     import sys
 
-    from tests.conftest import FAST_SETS, explore_then_kill, run_cli_in_process
+    from tests.conftest import FAST_SETS, kill_mid_run, run_cli_in_process
 
     base = [sys.executable, "-m", "aiml.cli.main"]
     options = ["--budget", "40", "--seed", "5", "--batch", "4", "-q", *FAST_SETS]
@@ -131,7 +131,7 @@ def test_kill_9_of_a_batch_run_loses_at_most_the_batch_in_flight(tmp_path):
     rng = np.random.default_rng(1)
     for trial in range(1):  # tests/integration/test_resume.py kills the q = 1 loop three times
         path = tmp_path / f"killed{trial}.h5"
-        explore_then_kill(options, path, float(rng.uniform(0.5, 1.5)))
+        kill_mid_run(options, path, after_rows=int(rng.integers(5, 30)), extra_s=float(rng.uniform(0.0, 0.3)))
         with RunFile.open(path) as run:
             committed, checkpoint = run.n_rows, max(run.checkpoints(), default=0)
         assert committed < 40, "the kill came after the run had finished: nothing was tested"

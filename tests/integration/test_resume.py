@@ -12,7 +12,7 @@ import numpy as np
 
 from aiml.running.session import create, explore, reopen
 from aiml.store.runfile import RunFile
-from tests.conftest import FAST_SETS, explore_then_kill, run_cli_in_process
+from tests.conftest import FAST_SETS, kill_mid_run, run_cli_in_process
 
 COLUMNS = ("u", "x", "target", "settled", "in_data", "phase")
 
@@ -123,7 +123,8 @@ def test_kill_9_loses_at_most_the_point_in_flight(tmp_path):
     rng = np.random.default_rng(0)
     for trial in range(3):
         path = tmp_path / f"killed{trial}.h5"
-        explore_then_kill(["--budget", "30", "--seed", "5", "-q", *sets], path, float(rng.uniform(0.2, 2.5)))
+        args = ["--budget", "30", "--seed", "5", "-q", *sets]
+        kill_mid_run(args, path, after_rows=int(rng.integers(1, 25)), extra_s=float(rng.uniform(0.0, 0.3)))
         with RunFile.open(path) as run:  # readable after the kill
             committed = run.n_rows
             checkpoint = max(run.checkpoints(), default=0)
