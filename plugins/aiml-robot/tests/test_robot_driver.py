@@ -163,7 +163,9 @@ def test_reconnect_gives_up() -> None:
     start = time.monotonic()
     with pytest.raises(LinkError, match="gave up reconnecting"):
         link.request(Read)
-    assert 0.2 < time.monotonic() - start < 2.0
+    # at least the configured 0.3 s of retries, and well short of the 10 s default (a bound on which
+    # setting was used, loose enough for a loaded machine; not a speed test)
+    assert 0.2 < time.monotonic() - start < 8.0
     assert link.counters()["link_errors"] == 1
     link.close()
 
