@@ -33,6 +33,35 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 DEFAULT_PLUGINS = {"plant": "planar-arm", "forward": "krr", "inverse": "mlp", "explorer": "expansion"}
 
 
+#: Key of a field's ``json_schema_extra``: the value that reproduces the runs made before the field existed.
+OLDER_RUNS_KEY = "value_in_older_runs"
+
+
+def older_runs(value: Any) -> dict[str, Any]:
+    """``json_schema_extra`` of a field added with a default that changes results: the value older runs had.
+
+    A stored config that lacks the field (a run file made by an aiml or plugin from before it)
+    resolves to ``value`` instead of the default, so ``aiml resume`` and ``aiml sweep`` go on with
+    such a run as it was made, and a sweep whose plan has the new default calls it a different
+    config instead of mixing the two in one run. New runs get the default. A field added *off* by
+    default needs none of this: its default is what older runs did. Example:
+    ``Field(True, description=..., json_schema_extra=older_runs(False))``. The same holds for a field
+    whose default changes later: runs made since the field existed store their value, so only the
+    runs from before it need the old default declared here.
+    """
+    return {OLDER_RUNS_KEY: value}
+
+
+def with_older_runs_values(model: type[BaseModel], data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` (a stored section) with each absent field of ``model`` that declares :func:`older_runs` filled in."""
+    filled = dict(data)
+    for name, info in model.model_fields.items():
+        extra = info.json_schema_extra
+        if name not in filled and isinstance(extra, dict) and OLDER_RUNS_KEY in extra:
+            filled[name] = extra[OLDER_RUNS_KEY]
+    return filled
+
+
 class StrictModel(BaseModel):
     """Base for every config model: unknown keys are errors, assignments are validated."""
 
@@ -125,11 +154,12 @@ class MethodConfig(StrictModel):
     )
     noise_opposite: float = Field(1 / 30, ge=0, le=1, description="sigma_2: noise opposite within a pair (u units)")
     adaptive_noise: bool = Field(
-        False,
+        True,
         description="start the bootstrap noise at a quarter of sigma_1, sigma_2 and scale it by k (-) after each "
         "settled noisy row: k <- min(1, k sqrt(d_X / miss)), miss = the outcome's distance from its target (x "
         "units), so the bootstrap moves the outcome about as far as the explorer's step d_X; sigma_1, sigma_2 "
-        "stay the largest noise",
+        "stay the largest noise; false = the thesis's fixed noise",
+        json_schema_extra=older_runs(False),
     )
     integral_grid: int = Field(30, ge=2, le=2000, description="points per x dimension of the training grid (5.80)")
     explore_grid: int = Field(100, ge=2, le=5000, description="points per x dimension of the exploration grid")
@@ -212,33 +242,6 @@ def parse_assignment(text: str) -> tuple[list[str], Any]:
     except tomllib.TOMLDecodeError:
         value = raw.strip()
     return path, value
-
-
-#: Key of a field's ``json_schema_extra``: the value that reproduces the runs made before the field existed.
-OLDER_RUNS_KEY = "value_in_older_runs"
-
-
-def older_runs(value: Any) -> dict[str, Any]:
-    """``json_schema_extra`` of a field added with a default that changes results: the value older runs had.
-
-    A stored config that lacks the field (a run file made by an aiml or plugin from before it)
-    resolves to ``value`` instead of the default, so ``aiml resume`` and ``aiml sweep`` go on with
-    such a run as it was made, and a sweep whose plan has the new default calls it a different
-    config instead of mixing the two in one run. New runs get the default. A field added *off* by
-    default needs none of this: its default is what older runs did. Example:
-    ``Field(True, description=..., json_schema_extra=older_runs(False))``.
-    """
-    return {OLDER_RUNS_KEY: value}
-
-
-def with_older_runs_values(model: type[BaseModel], data: dict[str, Any]) -> dict[str, Any]:
-    """``data`` (a stored section) with each absent field of ``model`` that declares :func:`older_runs` filled in."""
-    filled = dict(data)
-    for name, info in model.model_fields.items():
-        extra = info.json_schema_extra
-        if name not in filled and isinstance(extra, dict) and OLDER_RUNS_KEY in extra:
-            filled[name] = extra[OLDER_RUNS_KEY]
-    return filled
 
 
 def deep_merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:

@@ -34,15 +34,23 @@ def test_a_sim_arm_run_from_before_the_fixed_point_test_resumes_without_it():
     old = _sim_arm_config_from_before(("plant", "fixed_point_at_timeout"), ("method", "adaptive_noise"))
     resumed = resolve(old, apply_plant_defaults=False).as_dict()
     assert resumed["plant"]["fixed_point_at_timeout"] is False  # as the run was made
-    assert resumed["method"]["adaptive_noise"] is False  # the default, which older runs had too
-    assert resolve({"plant": {"name": "sim-arm"}}).as_dict()["plant"]["fixed_point_at_timeout"] is True  # new runs
+    assert resumed["method"]["adaptive_noise"] is False  # the old default (on by default since 2026-12-21)
+    new = resolve({"plant": {"name": "sim-arm"}}).as_dict()
+    assert new["plant"]["fixed_point_at_timeout"] is True and new["method"]["adaptive_noise"] is True  # new runs
 
 
 def test_a_sweep_plan_compares_a_stored_config_as_resumed():
-    plan = resolve({"plant": {"name": "sim-arm"}}).as_dict()
+    plan = resolve({"plant": {"name": "sim-arm", "fixed_point_at_timeout": False}}).as_dict()
+    plan["method"]["adaptive_noise"] = False  # a spec that pins the old default matches a run from before the field
     off_only = _sim_arm_config_from_before(("method", "adaptive_noise"))
+    off_only["plant"]["fixed_point_at_timeout"] = False
     assert config_differences(stored_as_resolved(off_only), plan) == []
     assert config_differences(off_only, plan) == ["method.adaptive_noise: None -> False"]  # what a raw compare said
+    plan = resolve({"plant": {"name": "sim-arm"}}).as_dict()  # today's defaults: that run is another config
+    assert config_differences(stored_as_resolved(off_only), plan) == [
+        "method.adaptive_noise: False -> True",
+        "plant.fixed_point_at_timeout: False -> True",
+    ]
     changed = _sim_arm_config_from_before(("plant", "fixed_point_at_timeout"))
     assert config_differences(stored_as_resolved(changed), plan) == ["plant.fixed_point_at_timeout: False -> True"]
 
