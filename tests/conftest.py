@@ -112,6 +112,25 @@ def sim_arm_run(tmp_path_factory):
     return path
 
 
+def wait_for_rows(proc: subprocess.Popen, path: Path, rows: int, timeout_s: float = 300.0) -> None:
+    """Wait until the run file that ``proc`` writes shows ``rows`` committed rows (or ``proc`` has ended,
+    or ``timeout_s`` passed: only a hung subprocess gets there, and the caller's assertion says so)."""
+    import time
+
+    from aiml.store.runfile import RunFile, RunFileError
+
+    deadline = time.monotonic() + timeout_s
+    while proc.poll() is None and time.monotonic() < deadline:
+        if path.exists():
+            try:
+                with RunFile.open(path) as run:  # readers take no lock: the run goes on meanwhile
+                    if run.n_rows >= rows:
+                        return
+            except (RunFileError, OSError, KeyError):
+                pass  # created but not yet initialised, or caught mid-write: look again
+        time.sleep(0.01)
+
+
 def explore_then_kill(args: list[str], path: Path, after_rows: int, extra_s: float = 0.0) -> bool:
     """Start `aiml explore --out PATH ARGS` in a subprocess, wait until its run file shows ``after_rows``
     committed rows, then ``extra_s`` seconds more (to land at varying moments of a point or batch), and
@@ -124,24 +143,13 @@ def explore_then_kill(args: list[str], path: Path, after_rows: int, extra_s: flo
     import signal
     import time
 
-    from aiml.store.runfile import RunFile, RunFileError
-
     proc = subprocess.Popen(
         [sys.executable, "-m", "aiml.cli.main", "explore", "--out", str(path), *args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     try:
-        deadline = time.monotonic() + 300  # only a hung subprocess gets here; the assertion then says so
-        while proc.poll() is None and time.monotonic() < deadline:
-            if path.exists():
-                try:
-                    with RunFile.open(path) as run:  # readers take no lock: the run goes on meanwhile
-                        if run.n_rows >= after_rows:
-                            break
-                except (RunFileError, OSError, KeyError):
-                    pass  # created but not yet initialised, or caught mid-write: look again
-            time.sleep(0.01)
+        wait_for_rows(proc, path, after_rows)
         if extra_s > 0:
             time.sleep(extra_s)
         if proc.poll() is None:

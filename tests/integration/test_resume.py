@@ -5,14 +5,13 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 
 import h5py
 import numpy as np
 
 from aiml.running.session import create, explore, reopen
 from aiml.store.runfile import RunFile
-from tests.conftest import FAST_SETS, kill_mid_run, run_cli_in_process
+from tests.conftest import FAST_SETS, kill_mid_run, run_cli_in_process, wait_for_rows
 
 COLUMNS = ("u", "x", "target", "settled", "in_data", "phase")
 
@@ -145,13 +144,7 @@ def test_ctrl_c_finishes_the_point_saves_and_resumes(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.time() + 60
-    while time.time() < deadline:
-        if path.exists():
-            with RunFile.open(path) as run:
-                if run.n_rows >= 5:
-                    break
-        time.sleep(0.1)
+    wait_for_rows(proc, path, 5)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
