@@ -10,7 +10,6 @@ from aiml.method.estimate import GridExplorationContext
 from aiml.protocols import CommandProposal, ExplorationContext, PluginContext, Problem
 from aiml.types import Box
 from aiml_std.explorers.expansion import Expansion
-from aiml_std.explorers.fill_distance import trust_region_target
 from aiml_std.forward.krr import KernelRidgeForward
 from aiml_std.inverse.mlp import MLPInverse
 
@@ -65,17 +64,15 @@ def test_every_fourth_proposal_is_a_command_inside_the_trust_region_in_u():
                 phi, s = forward.predict_with_error_scale(torch.as_tensor(proposed.u))
             assert float(s.max()) <= explorer.config.uncertainty_limit
             np.testing.assert_allclose(proposed.predicted_x, phi.numpy())
-            explorer._pending_n, explorer._pending_u, explorer._pending_threshold = [], [], []  # not told here
+            explorer._pending_n, explorer._pending_u = [], []  # not told: nothing to score in this unit test
     assert kinds == [False, False, False, True] * 2
 
 
-def _score(explorer, forward, inverse, U, X, outcomes, pending_x=None, thresholds=None):
+def _score(explorer, forward, inverse, U, X, outcomes, pending_x=None):
     """Tell ``explorer`` that its pending expansion steps (commands ``0.9 + 0.01 i``) gave ``outcomes``
-    (rows ``(2,)``, ``None``: did not settle), then let it score them; ``thresholds``: each step's own
-    success threshold (m; default NaN, i.e. ``max(d_T, c)``)."""
+    (rows ``(2,)``, ``None``: did not settle), then let it score them."""
     commands = [np.full(3, 0.9 + 0.01 * i) for i in range(len(outcomes))]
     explorer._pending_n, explorer._pending_u = [len(X)] * len(commands), commands
-    explorer._pending_threshold = list(thresholds) if thresholds is not None else [np.nan] * len(commands)
     settled = [(u, x) for u, x in zip(commands, outcomes, strict=True) if x is not None]
     data_u = np.vstack([U, *[u for u, _ in settled]])
     data_x = np.vstack([X, *[x for _, x in settled]])
@@ -99,35 +96,6 @@ def test_share_falls_when_expansions_stop_finding_new_configurations_and_rises_a
     # an expansion whose outcome was not added (unsettled) counts as a failure
     _score(explorer, forward, inverse, U, X, [None])
     assert explorer._outcomes[-1] is False
-
-
-def test_a_fill_step_threshold_scores_an_expansion_step_against_the_fill_step_it_replaced():
-    forward, inverse, U, X = _models()
-    near = X[0] + np.array([0.01, 0.0])  # 1 cm from a known configuration: below max(d_T, c) = 2 cm
-    explorer = Expansion(Expansion.Config(window=10), PluginContext(rng=np.random.default_rng(0)))
-    assert abs(float(np.min(np.linalg.norm(X - near, axis=1))) - 0.01) < 1e-12
-    for own in (np.nan, 0.005, 0.05):  # one step at a time: each lands 1 cm from the data
-        _score(explorer, forward, inverse, U, X, [near], thresholds=[own])
-    # fixed: 1 cm < 2 cm fails; the fill step could have gained 5 mm: 1 cm beats it; 5 cm: capped at 2 cm, fails
-    assert explorer._outcomes == [False, True, False]
-
-
-def test_with_a_fill_step_threshold_an_expansion_step_records_the_gain_of_the_replaced_target():
-    forward, inverse, U, X = _models()
-    ctx = _context(forward, inverse, U, X, np.random.default_rng(1))
-    fixed = Expansion(Expansion.Config(), PluginContext(rng=np.random.default_rng(0)))
-    fixed._accumulator = 1.0
-    assert isinstance(fixed.propose(ctx), CommandProposal) and np.isnan(fixed._pending_threshold[-1])
-    relative = Expansion(Expansion.Config(success_threshold="fill-step"), PluginContext(rng=np.random.default_rng(0)))
-    relative._accumulator = 1.0
-    ctx = _context(forward, inverse, U, X, np.random.default_rng(1))
-    assert isinstance(relative.propose(ctx), CommandProposal)
-    target = trust_region_target(ctx)
-    expected = float(np.min(np.linalg.norm(X - target, axis=1)))
-    assert relative._pending_threshold == [expected] and 0.0 < expected <= ctx.trust_radius + 1e-12
-    restored = Expansion(relative.config, PluginContext(rng=np.random.default_rng(0)))
-    restored.load_state_dict({k: np.asarray(v).copy() for k, v in relative.state_dict().items()})
-    assert restored._pending_threshold == [expected]
 
 
 def _score_targets(explorer, forward, inverse, U, X, outcomes):

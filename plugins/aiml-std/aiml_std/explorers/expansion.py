@@ -119,14 +119,6 @@ class Expansion:
             "bound beats the (5.83) target's own (5.53), dist(x*, D_X) - eps(x*): the step with the larger proven "
             "gain in fill distance (pi stalls where the forward map is flat, e.g. at a joint limit); off by default",
         )
-        success_threshold: Literal["fixed", "fill-step"] = Field(
-            "fixed",
-            description="when an expansion step counts as a success: 'fixed' = its outcome landed at least "
-            "max(d_T, c) from every earlier outcome; 'fill-step' = at least the smaller of that and the distance "
-            "from the data of the (5.83) target it replaced (it gained at least what the fill step could have; "
-            "once the data are denser than max(d_T, c), no step meets the fixed threshold and the share falls to "
-            "share_min even while expansion steps out-gain the fill steps)",
-        )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
             description="range of the random steps from tried commands, as fractions of each input's width (-)",
@@ -140,7 +132,6 @@ class Expansion:
         # (a NaN row: a checkpoint of an older version, scored by the row at that data index)
         self._pending_n: list[int] = []
         self._pending_u: list[np.ndarray] = []
-        self._pending_threshold: list[float] = []  # success threshold of each (m; NaN: max(d_T, c))
         # the (5.83) steps: success of each finished one, and the ones of the current batch (count, data count then)
         self._target_outcomes: list[bool] = []
         self._pending_targets, self._pending_target_start = 0, 0
@@ -177,16 +168,16 @@ class Expansion:
         data_u, data_x = np.asarray(ctx.data_u), np.asarray(ctx.data_x)
         threshold = max(ctx.target_separation, ctx.c)
         expansion_rows = []
-        for start, u, own in zip(self._pending_n, self._pending_u, self._pending_threshold, strict=True):
+        for start, u in zip(self._pending_n, self._pending_u, strict=True):
             index = self._data_index(data_u, start, u)
             expansion_rows.append(index)
-            self._outcomes.append(self._novel(data_x, index, threshold if np.isnan(own) else min(threshold, own)))
+            self._outcomes.append(self._novel(data_x, index, threshold))
         if self._pending_targets:  # (5.83) steps: the batch's other new data rows, in order; unsettled ones failed
             start = self._pending_target_start
             rows = [i for i in range(start, len(data_x)) if i not in expansion_rows][: self._pending_targets]
             self._target_outcomes += [self._novel(data_x, i, threshold) for i in rows]
             self._target_outcomes += [False] * (self._pending_targets - len(rows))
-        self._pending_n, self._pending_u, self._pending_threshold = [], [], []
+        self._pending_n, self._pending_u = [], []
         self._pending_targets, self._pending_target_start = 0, 0
 
     @staticmethod
@@ -214,7 +205,6 @@ class Expansion:
                 self._accumulator -= 1.0
                 self._pending_n.append(len(ctx.data_x))
                 self._pending_u.append(np.asarray(proposal.u, dtype=np.float64).copy())
-                self._pending_threshold.append(self._fill_step_gain(ctx))
                 return proposal
         self._accumulator = min(self._accumulator, 1.0)
         target = trust_region_target(ctx)
@@ -227,14 +217,6 @@ class Expansion:
                 self._pending_target_start = len(ctx.data_x)
             self._pending_targets += 1
         return target
-
-    def _fill_step_gain(self, ctx: ExplorationContext) -> float:
-        """``dist(x*, D_X)`` of the (5.83) target an expansion step replaces (``success_threshold =
-        "fill-step"``): the most that step could have added to the fill distance; NaN with ``"fixed"``."""
-        if self.config.success_threshold == "fixed":
-            return float("nan")
-        target = trust_region_target(ctx)
-        return float(min_distance(target[None], ctx.filled_points())[0])
 
     @staticmethod
     def _target_lower_bound(ctx: ExplorationContext, target: np.ndarray) -> float:
@@ -344,7 +326,6 @@ class Expansion:
             "outcomes": np.asarray(self._outcomes, dtype=bool),
             "pending_n": np.asarray(self._pending_n, dtype=np.int64),
             "pending_u": np.stack(self._pending_u) if self._pending_u else np.zeros((0, 0)),
-            "pending_threshold": np.asarray(self._pending_threshold, dtype=np.float64),
             "target_outcomes": np.asarray(self._target_outcomes, dtype=bool),
             "pending_targets": np.asarray([self._pending_targets, self._pending_target_start], dtype=np.int64),
         }
@@ -358,8 +339,6 @@ class Expansion:
             self._pending_n = [int(v) for v in np.asarray(state["pending_n"]).reshape(-1)]
             rows = np.asarray(state["pending_u"], dtype=np.float64)
             self._pending_u = [row.copy() for row in rows.reshape(len(self._pending_n), -1)] if self._pending_n else []
-            thresholds = np.asarray(state.get("pending_threshold", np.full(len(self._pending_n), np.nan)))
-            self._pending_threshold = [float(v) for v in thresholds.reshape(-1)]
             if "target_outcomes" in state:
                 self._target_outcomes = [bool(v) for v in np.asarray(state["target_outcomes"]).reshape(-1)]
                 self._pending_targets, self._pending_target_start = (
@@ -369,4 +348,3 @@ class Expansion:
             pending = int(np.asarray(state["pending"]))
             self._pending_n = [pending] if pending >= 0 else []
             self._pending_u = [np.full(1, np.nan)] if pending >= 0 else []
-            self._pending_threshold = [float("nan")] * len(self._pending_n)
