@@ -298,3 +298,30 @@ def test_adaptive_bootstrap_noise_starts_small_follows_the_misses_and_survives_a
         assert learner.noise_scale == 1.0
     finally:
         session.close()
+
+
+def test_a_branch_of_a_run_shares_its_rows_up_to_the_checkpoint_and_takes_the_changed_setting(tmp_path, fast_raw):
+    """bench/branch_run.py: a branch at checkpoint N without changes, resumed to the full budget, is the
+    original run bit for bit (it is a resume); a branch with a changed setting keeps the first N rows and
+    continues under the new setting."""
+    raw = {**fast_raw, "run": {**fast_raw["run"], "snapshot_every": 8}}
+    _run(raw, tmp_path / "full.h5", 16)
+    script = [sys.executable, "bench/branch_run.py", str(tmp_path / "full.h5")]
+    subprocess.run([*script, str(tmp_path / "same.h5"), "--at", "8"], check=True, capture_output=True)
+    changed = [*script, str(tmp_path / "changed.h5"), "--at", "8", "--set", "explorer.share_max=1.0"]
+    subprocess.run(changed, check=True, capture_output=True)
+    refused = subprocess.run([*script, str(tmp_path / "x.h5"), "--at", "5"], capture_output=True, text=True)
+    assert refused.returncode != 0 and "no checkpoint at 5" in refused.stderr
+    for name in ("same.h5", "changed.h5"):
+        with RunFile.open(tmp_path / name) as run:
+            assert run.n_rows == 8 and run.checkpoints()[-1] == 8
+        session = reopen(tmp_path / name, writable=True, budget=16)
+        try:
+            explore(session)
+            share_max = session.plugins.explorer.config.share_max  # what the explorer plugin was given
+        finally:
+            session.close()
+        assert share_max == (1.0 if name == "changed.h5" else 0.25)
+    full, branched = _rows(tmp_path / "full.h5")[0], _rows(tmp_path / "same.h5")[0]
+    _assert_same_rows(full, branched, 16)
+    _assert_same_rows(full, _rows(tmp_path / "changed.h5")[0], 8)
