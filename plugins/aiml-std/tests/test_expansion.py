@@ -98,6 +98,26 @@ def test_share_falls_when_expansions_stop_finding_new_configurations_and_rises_a
     assert explorer._outcomes[-1] is False
 
 
+def test_a_successful_expansion_step_is_followed_by_a_target_step_at_its_outcome():
+    forward, inverse, U, X = _models()
+    config = Expansion.Config(share_max=0.25, share_min=0.25, follow_up=1)
+    explorer = Expansion(config, PluginContext(rng=np.random.default_rng(0)))
+    new = np.array([0.7, -0.6])
+    _score(explorer, forward, inverse, U, X, [new, X[2]])  # one new configuration, one repeat of a known one
+    assert explorer._outcomes == [True, False] and len(explorer._follow_ups) == 1
+    restored = Expansion(config, PluginContext(rng=np.random.default_rng(0)))
+    restored.load_state_dict({k: np.asarray(v).copy() for k, v in explorer.state_dict().items()})
+    data_u, data_x = np.vstack([U, np.full(3, 0.9), np.full(3, 0.91)]), np.vstack([X, new, X[2]])
+    for candidate in (explorer, restored):
+        first = candidate.propose(_context(forward, inverse, data_u, data_x, np.random.default_rng(1)))
+        assert not isinstance(first, CommandProposal) and np.array_equal(first, new)  # the inverse is applied there
+        second = candidate.propose(_context(forward, inverse, data_u, data_x, np.random.default_rng(1)))
+        assert not isinstance(second, CommandProposal) and not np.array_equal(second, new)  # (5.83) again
+    off = Expansion(config.model_copy(update={"follow_up": 0}), PluginContext(rng=np.random.default_rng(0)))
+    _score(off, forward, inverse, U, X, [new])
+    assert off._outcomes == [True] and off._follow_ups == []
+
+
 def _score_targets(explorer, forward, inverse, U, X, outcomes):
     """Tell ``explorer`` that its pending (5.83) steps gave ``outcomes`` (rows ``(2,)``, ``None``: unsettled)."""
     explorer._pending_targets, explorer._pending_target_start = len(outcomes), len(X)

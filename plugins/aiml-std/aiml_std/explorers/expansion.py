@@ -119,6 +119,14 @@ class Expansion:
             "bound beats the (5.83) target's own (5.53), dist(x*, D_X) - eps(x*): the step with the larger proven "
             "gain in fill distance (pi stalls where the forward map is flat, e.g. at a joint limit); off by default",
         )
+        follow_up: int = Field(
+            0,
+            ge=0,
+            le=10,
+            description="target steps at the outcome of each successful expansion step (count; 0 = off): "
+            "pi(x_new) is applied there, so the new region also gets data on the inverse's own commands, which "
+            "the inverse can extend (an expansion command may lie on another branch of the redundant map)",
+        )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
             description="range of the random steps from tried commands, as fractions of each input's width (-)",
@@ -135,6 +143,7 @@ class Expansion:
         # the (5.83) steps: success of each finished one, and the ones of the current batch (count, data count then)
         self._target_outcomes: list[bool] = []
         self._pending_targets, self._pending_target_start = 0, 0
+        self._follow_ups: list[np.ndarray] = []  # targets still to propose at new outcomes (``follow_up``)
 
     # ------------------------------------------------------------------ schedule
     def share(self) -> float:
@@ -172,6 +181,8 @@ class Expansion:
             index = self._data_index(data_u, start, u)
             expansion_rows.append(index)
             self._outcomes.append(self._novel(data_x, index, threshold))
+            if self._outcomes[-1] and index is not None:
+                self._follow_ups += [data_x[index].copy() for _ in range(self.config.follow_up)]
         if self._pending_targets:  # (5.83) steps: the batch's other new data rows, in order; unsettled ones failed
             start = self._pending_target_start
             rows = [i for i in range(start, len(data_x)) if i not in expansion_rows][: self._pending_targets]
@@ -207,6 +218,8 @@ class Expansion:
                 self._pending_u.append(np.asarray(proposal.u, dtype=np.float64).copy())
                 return proposal
         self._accumulator = min(self._accumulator, 1.0)
+        if self._follow_ups:  # a new outcome of an expansion step: apply the inverse there
+            return self._follow_ups.pop(0)
         target = trust_region_target(ctx)
         if self.config.command_bound_steps and len(ctx.data_x) > 0 and not ctx.n_parameters:
             step = self._expansion_step(ctx, gain="lower-bound")
@@ -328,6 +341,7 @@ class Expansion:
             "pending_u": np.stack(self._pending_u) if self._pending_u else np.zeros((0, 0)),
             "target_outcomes": np.asarray(self._target_outcomes, dtype=bool),
             "pending_targets": np.asarray([self._pending_targets, self._pending_target_start], dtype=np.int64),
+            "follow_ups": np.stack(self._follow_ups) if self._follow_ups else np.zeros((0, 0)),
         }
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
@@ -344,6 +358,8 @@ class Expansion:
                 self._pending_targets, self._pending_target_start = (
                     int(v) for v in np.asarray(state["pending_targets"]).reshape(2)
                 )
+            follow_ups = np.asarray(state.get("follow_ups", np.zeros((0, 0))), dtype=np.float64)
+            self._follow_ups = [row.copy() for row in follow_ups] if follow_ups.size else []
         else:  # a checkpoint of an older version: one pending step, scored by its data index
             pending = int(np.asarray(state["pending"]))
             self._pending_n = [pending] if pending >= 0 else []
