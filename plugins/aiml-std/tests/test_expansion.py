@@ -118,6 +118,26 @@ def test_a_successful_expansion_step_is_followed_by_a_target_step_at_its_outcome
     assert off._outcomes == [True] and off._follow_ups == []
 
 
+def test_a_consolidation_target_is_the_data_outcome_outside_xc_nearest_to_being_certified():
+    forward, inverse, U, X = _models()
+    ctx = _context(forward, inverse, U, X, np.random.default_rng(1))
+    eps = np.asarray(ctx.estimate(X).eps)
+    recent = set(map(tuple, X[-5:]))  # the context's recent targets: the history constraint excludes them
+    eligible = [i for i in range(len(X)) if eps[i] >= ctx.c and tuple(X[i]) not in recent]
+    assert eligible, "the untrained inverse certifies no data outcome: every one is a candidate"
+    expected = X[min(eligible, key=lambda i: eps[i])]
+    explorer = Expansion(
+        Expansion.Config(share_max=0.0, share_min=0.0, consolidate=0.5), PluginContext(rng=np.random.default_rng(0))
+    )
+    first = explorer.propose(_context(forward, inverse, U, X, np.random.default_rng(1)))
+    second = explorer.propose(_context(forward, inverse, U, X, np.random.default_rng(1)))
+    assert not any(np.array_equal(first, x) for x in X)  # accumulator at 0.5: a (5.83) step
+    assert np.array_equal(second, expected)  # then the consolidation target
+    restored = Expansion(explorer.config, PluginContext(rng=np.random.default_rng(0)))
+    restored.load_state_dict({k: np.asarray(v).copy() for k, v in explorer.state_dict().items()})
+    assert restored._consolidate_accumulator == explorer._consolidate_accumulator == 0.0
+
+
 def _score_targets(explorer, forward, inverse, U, X, outcomes):
     """Tell ``explorer`` that its pending (5.83) steps gave ``outcomes`` (rows ``(2,)``, ``None``: unsettled)."""
     explorer._pending_targets, explorer._pending_target_start = len(outcomes), len(X)

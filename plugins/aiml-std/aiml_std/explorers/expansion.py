@@ -127,6 +127,14 @@ class Expansion:
             "pi(x_new) is applied there, so the new region also gets data on the inverse's own commands, which "
             "the inverse can extend (an expansion command may lie on another branch of the redundant map)",
         )
+        consolidate: float = Field(
+            0.0,
+            ge=0.0,
+            le=1.0,
+            description="share of the proposals that are consolidation targets (-; 0 = off): the data outcome "
+            "whose error estimate is the smallest of those >= c (a configuration the plant reached that X_c "
+            "does not hold yet), so the inverse's own command there is measured",
+        )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
             description="range of the random steps from tried commands, as fractions of each input's width (-)",
@@ -144,6 +152,7 @@ class Expansion:
         self._target_outcomes: list[bool] = []
         self._pending_targets, self._pending_target_start = 0, 0
         self._follow_ups: list[np.ndarray] = []  # targets still to propose at new outcomes (``follow_up``)
+        self._consolidate_accumulator = 0.0
 
     # ------------------------------------------------------------------ schedule
     def share(self) -> float:
@@ -220,6 +229,13 @@ class Expansion:
         self._accumulator = min(self._accumulator, 1.0)
         if self._follow_ups:  # a new outcome of an expansion step: apply the inverse there
             return self._follow_ups.pop(0)
+        if self.config.consolidate > 0 and len(ctx.data_x):
+            self._consolidate_accumulator += self.config.consolidate
+            if self._consolidate_accumulator >= 1.0:
+                self._consolidate_accumulator -= 1.0
+                target = self._consolidation_target(ctx)
+                if target is not None:
+                    return target
         target = trust_region_target(ctx)
         if self.config.command_bound_steps and len(ctx.data_x) > 0 and not ctx.n_parameters:
             step = self._expansion_step(ctx, gain="lower-bound")
@@ -230,6 +246,17 @@ class Expansion:
                 self._pending_target_start = len(ctx.data_x)
             self._pending_targets += 1
         return target
+
+    @staticmethod
+    def _consolidation_target(ctx: ExplorationContext) -> np.ndarray | None:
+        """The data outcome outside ``X~_c`` (estimate >= c) with the smallest estimate, away from the recent
+        targets; ``None`` if every data outcome is inside ``X~_c``."""
+        data = np.asarray(ctx.data_x)
+        eps = np.asarray(ctx.estimate(data).eps)
+        eligible = (eps >= ctx.c) & ctx.history_allows(data)
+        if not eligible.any():
+            return None
+        return data[int(np.argmin(np.where(eligible, eps, np.inf)))].copy()
 
     @staticmethod
     def _target_lower_bound(ctx: ExplorationContext, target: np.ndarray) -> float:
@@ -342,6 +369,7 @@ class Expansion:
             "target_outcomes": np.asarray(self._target_outcomes, dtype=bool),
             "pending_targets": np.asarray([self._pending_targets, self._pending_target_start], dtype=np.int64),
             "follow_ups": np.stack(self._follow_ups) if self._follow_ups else np.zeros((0, 0)),
+            "consolidate_accumulator": np.asarray(self._consolidate_accumulator),
         }
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
@@ -360,6 +388,7 @@ class Expansion:
                 )
             follow_ups = np.asarray(state.get("follow_ups", np.zeros((0, 0))), dtype=np.float64)
             self._follow_ups = [row.copy() for row in follow_ups] if follow_ups.size else []
+            self._consolidate_accumulator = float(np.asarray(state.get("consolidate_accumulator", 0.0)))
         else:  # a checkpoint of an older version: one pending step, scored by its data index
             pending = int(np.asarray(state["pending"]))
             self._pending_n = [pending] if pending >= 0 else []
