@@ -138,6 +138,33 @@ def test_a_consolidation_target_is_the_data_outcome_outside_xc_nearest_to_being_
     assert restored._consolidate_accumulator == explorer._consolidate_accumulator == 0.0
 
 
+def test_consolidation_waits_for_the_expansion_steps_to_stall():
+    forward, inverse, U, X = _models()
+    config = Expansion.Config(
+        share_max=0.0, share_min=0.0, window=4, consolidate=0.5, consolidate_when="expansion-stalls"
+    )
+    explorer = Expansion(config, PluginContext(rng=np.random.default_rng(0)))
+    assert explorer.consolidation_share() == 0.0  # no record: expansion counts as succeeding
+    data = (forward, inverse, U, X)
+    for _ in range(4):  # expansion steps that all land far from everything
+        _score(explorer, *data, [np.array([5.0, 5.0])])
+    assert explorer.consolidation_share() == 0.0
+    proposals = [explorer.propose(_context(*data, np.random.default_rng(1))) for _ in range(4)]
+    assert not any(any(np.array_equal(p, x) for x in X) for p in proposals)  # only (5.83) steps
+    for _ in range(3):  # three of the last four repeat a known configuration: r_e = 1/4
+        _score(explorer, *data, [X[0]])
+    assert abs(explorer.consolidation_share() - 0.5 * 0.75) < 1e-12
+    for _ in range(4):
+        _score(explorer, *data, [X[0]])
+    assert explorer.consolidation_share() == 0.5  # stalled: the full share
+    proposals = [explorer.propose(_context(*data, np.random.default_rng(1))) for _ in range(4)]
+    assert sum(any(np.array_equal(p, x) for x in X) for p in proposals) == 2  # every second one consolidates
+    always = Expansion(
+        config.model_copy(update={"consolidate_when": "always"}), PluginContext(rng=np.random.default_rng(0))
+    )
+    assert always.consolidation_share() == 0.5
+
+
 def _score_targets(explorer, forward, inverse, U, X, outcomes):
     """Tell ``explorer`` that its pending (5.83) steps gave ``outcomes`` (rows ``(2,)``, ``None``: unsettled)."""
     explorer._pending_targets, explorer._pending_target_start = len(outcomes), len(X)

@@ -135,6 +135,13 @@ class Expansion:
             "whose error estimate is the smallest of those >= c (a configuration the plant reached that X_c "
             "does not hold yet), so the inverse's own command there is measured",
         )
+        consolidate_when: Literal["always", "expansion-stalls"] = Field(
+            "always",
+            description="when the consolidation targets come: 'always' = the share `consolidate` from the first "
+            "row; 'expansion-stalls' = `consolidate` x (1 - r_e), r_e the recent expansion steps' success rate "
+            "(the steps that set `share`): none while expansion still finds new configurations, the full share "
+            "once it only lands among known ones (the inverse, not the data, then limits X_c)",
+        )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
             description="range of the random steps from tried commands, as fractions of each input's width (-)",
@@ -170,6 +177,20 @@ class Expansion:
         if rate_target < rate_expansion:
             share = max(share, min(cfg.share_stalled, rate_expansion / (rate_expansion + rate_target)))
         return share
+
+    def consolidation_share(self) -> float:
+        """Share of the non-expansion proposals that are consolidation targets (``consolidate``).
+
+        With ``consolidate_when = "expansion-stalls"`` it is ``consolidate (1 - r_e)``: measured on
+        sim-arm (docs/results.md), consolidation raised X_c once the expansion steps had stalled (switched
+        on at 300 points, 7 of 8 seeds) but lowered it from the first row (4 of 7 seeds), where its steps
+        took the place of steps that extend the data. The expansion steps' own success says which phase a
+        run is in, on any plant: without a record (``r_e`` = 1) there is none.
+        """
+        cfg = self.config
+        if cfg.consolidate_when == "always":
+            return cfg.consolidate
+        return cfg.consolidate * (1.0 - self._rate(self._outcomes))
 
     def _rate(self, outcomes: list[bool]) -> float:
         recent = outcomes[-self.config.window :]
@@ -230,7 +251,7 @@ class Expansion:
         if self._follow_ups:  # a new outcome of an expansion step: apply the inverse there
             return self._follow_ups.pop(0)
         if self.config.consolidate > 0 and len(ctx.data_x):
-            self._consolidate_accumulator += self.config.consolidate
+            self._consolidate_accumulator += self.consolidation_share()
             if self._consolidate_accumulator >= 1.0:
                 self._consolidate_accumulator -= 1.0
                 target = self._consolidation_target(ctx)
