@@ -23,7 +23,8 @@ def _print_plan(sweep: Any) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"sweep {sweep.spec.name}: {len(sweep.tasks)} runs in {sweep.folder.root}")
+    selected = "" if len(sweep.tasks) == len(sweep.planned) else f" (of {len(sweep.planned)})"
+    table = Table(title=f"sweep {sweep.spec.name}: {len(sweep.tasks)} runs{selected} in {sweep.folder.root}")
     table.add_column("run")
     table.add_column("budget", justify="right")
     table.add_column("file")
@@ -74,6 +75,13 @@ def sweep(
     budget: Annotated[
         int | None, typer.Option(min=1, help="every run's budget instead of the spec's (finished runs are extended)")
     ] = None,
+    only: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="run only the runs with these axis values, AXIS=VALUE[,VALUE...] (repeatable; all must match), "
+            "e.g. --only seed=4: to split a sweep over sessions or machines"
+        ),
+    ] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="list the runs and their state; run nothing")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
 ) -> None:
@@ -86,7 +94,7 @@ def sweep(
         raise UsageError("--scheduler is for --executor dask")
     if scheduler is not None and workers is not None:
         raise UsageError("--workers sizes the LocalCluster; with --scheduler the cluster's own workers run the runs")
-    prepared = prepare(spec, out, budget)
+    prepared = prepare(spec, out, budget, only)
     if dry_run:
         _print_plan(prepared)
         return

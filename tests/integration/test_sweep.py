@@ -232,6 +232,34 @@ def test_a_bad_spec_fails_in_one_line_with_exit_2_and_writes_nothing(tmp_path, t
     assert not (tmp_path / "out").exists()
 
 
+def test_only_runs_the_selected_runs_whose_files_equal_the_full_sweeps(local_sweep):
+    folder, spec, _ = local_sweep
+    out = folder / "only"
+    proc = run_cli_in_process("sweep", str(spec), "--only", "seed=1", "--out", str(out), "-q", cwd=folder)
+    assert proc.returncode == 0, proc.stderr
+    assert "sweep tiny: 2 runs (2 finished)" in proc.stderr
+    assert sorted(p.stem for p in (out / "runs").glob("*.h5")) == sorted(NAMES[2:])
+    for name in NAMES[2:]:
+        left, right = _content(folder / "local" / "runs" / f"{name}.h5"), _content(out / "runs" / f"{name}.h5")
+        assert all(np.array_equal(left[k], right[k], equal_nan=left[k].dtype.kind == "f") for k in left), name
+    assert [r["name"] for r in json.loads((out / "index.json").read_text())["runs"]] == NAMES  # the whole plan
+    proc = run_cli_in_process(
+        "sweep", str(spec), "--only", "method.use_integral=false", "--only", "seed=1", "--out", str(out), "--dry-run"
+    )
+    assert proc.returncode == 0 and "1 runs (of 4)" in proc.stdout and NAMES[3] in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("only", "needle"),
+    [("seed=7", "seed has no value 7; it has 0, 1"), ("sed=1", "no axis 'sed'"), ("seed", "AXIS=VALUE")],
+)
+def test_a_bad_only_is_one_usage_error(local_sweep, only, needle):
+    folder, spec, _ = local_sweep
+    proc = run_cli_in_process("sweep", str(spec), "--only", only, "--out", str(folder / "bad-only"), cwd=folder)
+    _assert_clean_failure(proc, needle)
+    assert not (folder / "bad-only").exists()
+
+
 def test_dry_run_lists_the_runs_and_their_state(local_sweep):
     folder, spec, _ = local_sweep
     proc = run_cli_in_process("sweep", str(spec), "--out", str(folder / "local"), "--dry-run")

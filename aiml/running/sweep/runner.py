@@ -23,7 +23,7 @@ from typing import Any, Protocol
 from aiml.errors import Terminated, UsageError
 from aiml.running.sweep.plan import SweepFolder, plan_tasks, rows_of, state_of, write_layout
 from aiml.running.sweep.progress import SweepProgress
-from aiml.running.sweep.spec import SweepSpec, load_spec
+from aiml.running.sweep.spec import SweepSpec, load_spec, render_value
 from aiml.running.sweep.task import RunOutcome, RunTask
 
 EXECUTORS = ("local", "dask")
@@ -46,12 +46,17 @@ class Executor(Protocol):
 
 @dataclass
 class PreparedSweep:
-    """A checked spec, its folder, its tasks and the state of each run's file before the sweep."""
+    """A checked spec, its folder, its tasks and the state of each run's file before the sweep.
+
+    ``tasks`` are the runs this sweep executes (all of the spec's, or those ``--only`` selects);
+    ``planned`` is every run of the spec, which the folder's index always lists.
+    """
 
     spec: SweepSpec
     folder: SweepFolder
     tasks: list[RunTask]
     states: dict[str, str]
+    planned: list[RunTask]
 
     @property
     def todo(self) -> list[RunTask]:
@@ -69,14 +74,45 @@ def default_workers(threads: int) -> int:
     return max(1, cores() // max(1, threads))
 
 
-def prepare(spec_path: Path, out: Path | None, budget: int | None = None) -> PreparedSweep:
-    """Read, expand and resolve the spec and look at existing run files; writes nothing."""
+def parse_only(only: list[str] | None, spec: SweepSpec) -> dict[str, set[str]]:
+    """``["seed=3,4", "variant=random-box"]`` -> ``{"seed": {"3", "4"}, "variant": {"random-box"}}``, checked."""
+    axes = spec.axes
+    selection: dict[str, set[str]] = {}
+    for item in only or []:
+        key, sep, values = item.partition("=")
+        key = key.strip()
+        if not sep or not key or not values.strip():
+            raise UsageError(f"--only {item!r}: write AXIS=VALUE[,VALUE...], e.g. --only seed=4")
+        if key not in axes:
+            raise UsageError(f"--only {item!r}: the spec has no axis {key!r}; its axes: {', '.join(axes)}")
+        wanted = {v.strip() for v in values.split(",") if v.strip()}
+        known = [render_value(v) for v in axes[key]]
+        unknown = sorted(wanted - set(known))
+        if unknown:
+            raise UsageError(f"--only {item!r}: {key} has no value {', '.join(unknown)}; it has {', '.join(known)}")
+        selection.setdefault(key, set()).update(wanted)
+    return selection
+
+
+def prepare(
+    spec_path: Path, out: Path | None, budget: int | None = None, only: list[str] | None = None
+) -> PreparedSweep:
+    """Read, expand and resolve the spec and look at existing run files; writes nothing.
+
+    ``only`` (``AXIS=VALUE[,VALUE...]`` items, all of which must match) restricts the runs executed,
+    e.g. to split a sweep over sessions or machines; the folder's index still lists every run.
+    """
     spec = load_spec(spec_path)
     folder = SweepFolder(out if out is not None else SWEEPS_DIR / spec.name)
     if folder.root.exists() and not folder.root.is_dir():
         raise UsageError(f"sweep folder {str(folder.root)!r} is a file, not a folder")
-    tasks = plan_tasks(spec, folder, budget)
-    return PreparedSweep(spec, folder, tasks, {t.name: state_of(t) for t in tasks})
+    selection = parse_only(only, spec)
+    axes_of = {p.name: p.axes for p in spec.expand()}
+    planned = plan_tasks(spec, folder, budget)
+    tasks = [
+        t for t in planned if all(render_value(axes_of[t.name][key]) in values for key, values in selection.items())
+    ]
+    return PreparedSweep(spec, folder, tasks, {t.name: state_of(t) for t in tasks}, planned)
 
 
 def make_executor(kind: str, workers: int, threads: int, scheduler: str | None) -> Executor:
@@ -119,7 +155,7 @@ def run_prepared(
         from rich.console import Console
 
         console = Console(stderr=True, quiet=quiet)
-    write_layout(sweep.spec, sweep.folder, sweep.tasks)
+    write_layout(sweep.spec, sweep.folder, sweep.planned)
     skipped = {
         t.name: RunOutcome(t.name, "skipped", t.budget, t.budget, started_at=t.budget)
         for t in sweep.tasks

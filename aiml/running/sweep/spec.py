@@ -127,7 +127,8 @@ class SweepSpec:
         return raw
 
 
-def _render(value: Any) -> str:
+def render_value(value: Any) -> str:
+    """An axis value as run names and ``--only`` write it (strings bare, the rest as compact JSON)."""
     if isinstance(value, str):
         return value
     return json.dumps(value, separators=(",", ":"), sort_keys=True)
@@ -139,7 +140,7 @@ def _digest(combo: dict[str, Any]) -> str:
 
 def run_name(combo: dict[str, Any]) -> str:
     """``key=value,key=value`` of one run's axis values, safe as a file name; long names end in a hash."""
-    name = ",".join(f"{_UNSAFE.sub('_', key)}={_UNSAFE.sub('_', _render(value))}" for key, value in combo.items())
+    name = ",".join(f"{_UNSAFE.sub('_', key)}={_UNSAFE.sub('_', render_value(value))}" for key, value in combo.items())
     if not combo:
         return "run"
     if len(name) > MAX_NAME:
