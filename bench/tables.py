@@ -1,6 +1,11 @@
 """The thesis's tables 6.1, 6.2 and the 6.8 ablations from a tables sweep, with the thesis's numbers beside.
 
     python bench/tables.py sweeps/planar-tables [--at 600] [--out docs/results/planar-tables.json]
+    python bench/tables.py sweeps/planar-tables docs/results/planar-tables.json --at 600 --out ...
+
+Each source is a sweep folder or a JSON this script wrote before (its per-seed values at its ``at``):
+a table built over several sessions or machines whose earlier run files are gone. Where two sources
+have the same variant and seed, the later one on the command line wins.
 
 Reads a sweep made from ``examples/planar-tables.toml`` or ``examples/sim-arm-tables.toml`` (an axis
 ``variant`` over the rows, one over ``seed``), and prints one markdown table: per variant the grid137
@@ -79,15 +84,41 @@ def collect(sweep: Path) -> dict[str, dict[int, dict[int, tuple[float, float]]]]
     return table
 
 
+def collect_json(path: Path, at: int) -> dict[str, dict[int, dict[int, tuple[float, float]]]]:
+    """The per-seed values of an earlier ``--out`` JSON, as :func:`collect` gives them (only at its ``at``)."""
+    payload = json.loads(path.read_text())
+    if int(payload["at"]) != at:
+        raise SystemExit(f"{path}: its values are at n = {payload['at']}, not {at}; give --at {payload['at']}")
+    return {
+        row["variant"]: {int(seed): {at: (float(v[0]), float(v[1]))} for seed, v in row["per_seed"].items()}
+        for row in payload["rows"]
+    }
+
+
+def collect_all(sources: list[Path], at: int | None) -> dict[str, dict[int, dict[int, tuple[float, float]]]]:
+    """Every source merged, later ones winning per (variant, seed); a JSON source needs ``at``."""
+    data: dict[str, dict[int, dict[int, tuple[float, float]]]] = {}
+    for source in sources:
+        if source.is_dir():
+            part = collect(source)
+        elif at is None:
+            raise SystemExit(f"{source}: an earlier table's JSON needs --at (the n its values are at)")
+        else:
+            part = collect_json(source, at)
+        for variant, seeds in part.items():
+            data.setdefault(variant, {}).update(seeds)
+    return data
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("sweep", type=Path)
+    parser.add_argument("sources", type=Path, nargs="+", help="sweep folders and/or earlier --out JSON files")
     parser.add_argument("--at", type=int, default=None, help="n to tabulate (default: the largest evaluated)")
     parser.add_argument("--out", type=Path, default=None, help="JSON with every per-seed value")
     args = parser.parse_args()
-    data = collect(args.sweep)
+    data = collect_all(args.sources, args.at)
     if not data:
-        raise SystemExit(f"no finished evaluations in {args.sweep}")
+        raise SystemExit(f"no finished evaluations in {', '.join(map(str, args.sources))}")
     at = args.at or max(n for seeds in data.values() for curve in seeds.values() for n in curve)
     rows, means = [], {}
     print(f"| variant | thesis table | mean error at n = {at} (mm) | seeds | bound holds | thesis (1200 points, mm) |")
@@ -114,7 +145,7 @@ def main() -> None:
             print(f"- {better} < {worse}: {means[better]:.2f} vs {means[worse]:.2f} mm, {mark}")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        payload = {"sweep": str(args.sweep), "at": at, "rows": rows, "orderings": orderings}
+        payload = {"sweep": ", ".join(map(str, args.sources)), "at": at, "rows": rows, "orderings": orderings}
         args.out.write_text(json.dumps(payload, indent=1, default=str) + "\n")
         print(f"wrote {args.out}")
 
