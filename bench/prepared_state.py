@@ -12,8 +12,13 @@ from typing import Any
 import numpy as np
 
 
-def prepared_learner(n: int, device: str = "cpu", extra_rows: int = 3) -> tuple[Any, Any, Any]:
-    """``(learner, plugins, resolved)`` holding ``n - 1`` data points, past the bootstrap."""
+def prepared_learner(
+    n: int, device: str = "cpu", extra_rows: int = 3, inverse: dict[str, Any] | None = None
+) -> tuple[Any, Any, Any]:
+    """``(learner, plugins, resolved)`` holding ``n - 1`` data points, past the bootstrap.
+
+    ``inverse`` overrides fields of the inverse model's config (e.g. ``{"width": 256}``).
+    """
     from aiml.method.learner import ActiveLearner
     from aiml.running.assemble import build, resolve
 
@@ -23,6 +28,7 @@ def prepared_learner(n: int, device: str = "cpu", extra_rows: int = 3) -> tuple[
         "method": {"beta": 2.0},
         "forward": {"name": "krr", "length_scale": 0.5, "sigma": 1e-3},
         "explorer": {"name": "fill-distance"},
+        "inverse": {"name": "mlp", **(inverse or {})},
     }
     resolved = resolve(raw)
     plugins = build(resolved)

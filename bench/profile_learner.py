@@ -1,6 +1,6 @@
 """Profile one learner iteration on a prepared state (issue 11, item 4; docs/results.md "Scale-out").
 
-    python bench/profile_learner.py [--n 1200] [--threads 1]
+    python bench/profile_learner.py [--n 1200] [--threads 1] [--width 64]
 
 The state: ``n - 1`` random planar-arm commands and their outcomes told to the forward model (the
 thesis's settings: l = 0.5, beta = 2, 30 epochs, grids 30 x 30 and 100 x 100), two warm-up
@@ -24,11 +24,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n", type=int, default=1200)
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--width", type=int, default=None, help="the mlp inverse's width (default: its default)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     n = args.n
-    learner, plugins, resolved = prepared_learner(n)
+    learner, plugins, resolved = prepared_learner(n, inverse={"width": args.width} if args.width else None)
     for _ in range(2):
         proposal = learner.propose()
         learner.tell(proposal.u, proposal.target, plugins.plant.apply(proposal.u))
