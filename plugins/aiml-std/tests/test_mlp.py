@@ -63,3 +63,60 @@ def test_logit_penalty_frees_a_command_stuck_at_a_limit():
             results[weight] = float(net.predict(x)[:, 0].mean())
     assert results[0.0] < 1e-6
     assert results[1e-3] > 0.3
+
+
+def _fit_target(u: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """A wiggly map the box to U that a 4-unit network cannot fit."""
+    target = 0.5 + 0.3 * torch.sin(6 * points[:, :1]) * torch.cos(5 * points[:, 1:2])
+    return ((u - target) ** 2).sum()
+
+
+def _narrow(widen_to: int | None, widen_after: int = 3) -> MLPInverse:
+    config = MLPInverse.Config(width=4, widen_to=widen_to, widen_after=widen_after, lr=1e-2)
+    return MLPInverse(config, PluginContext(rng=np.random.default_rng(0), torch_seed=5, problem=PROBLEM))
+
+
+def test_widening_keeps_pi_then_fits_what_the_narrow_network_cannot():
+    """Before ``widen_after`` rounds the widened run is the narrow one bit for bit; at the widening pi is
+    the same function (zero outgoing weights of the new units); afterwards the new units learn."""
+    x = torch.as_tensor(PROBLEM.bounding_box.grid(12))
+    narrow, wide = _narrow(None), _narrow(32)
+    for _ in range(3):
+        narrow.train(_fit_target, x, 20), wide.train(_fit_target, x, 20)
+    with torch.no_grad():
+        before = wide.predict(x).clone()
+    assert wide.hidden_width == 4 and torch.equal(before, narrow.predict(x).detach())
+    wide._widen_when_due(20)  # the 4th round starts by widening
+    assert wide.hidden_width == 32
+    with torch.no_grad():
+        assert torch.allclose(wide.predict(x), before, rtol=0, atol=1e-15)
+    for _ in range(40):
+        loss_narrow, loss_wide = narrow.train(_fit_target, x, 20), wide.train(_fit_target, x, 20)
+    assert loss_wide < 0.5 * loss_narrow
+
+
+def test_a_widened_state_loads_into_a_fresh_inverse_and_continues_identically():
+    """A checkpoint after the widening restores the wide network and its Adam moments (a resumed run);
+    one from before it restores the narrow one, which widens at the same round as the original."""
+    x = torch.as_tensor(PROBLEM.bounding_box.grid(8))
+    original = _narrow(16)
+    original.train(_fit_target, x, 10)
+    early = original.state_dict()
+    for _ in range(4):
+        original.train(_fit_target, x, 10)
+    late = original.state_dict()
+    assert late["net.0.weight"].shape == (16, 2) and int(late["rounds"]) == 5
+    for state, rounds_left in ((late, 0), (early, 4)):
+        resumed = _narrow(16)
+        resumed.load_state_dict(state)
+        for _ in range(rounds_left):
+            resumed.train(_fit_target, x, 10)
+        assert resumed.state_dict().keys() == late.keys()
+        assert all(np.array_equal(resumed.state_dict()[k], late[k]) for k in late)
+        with torch.no_grad():
+            assert torch.equal(resumed.predict(x), original.predict(x))
+    older = {k: v for k, v in early.items() if k != "rounds"}  # a checkpoint from before the counter
+    resumed = _narrow(16)
+    resumed.load_state_dict(older)
+    resumed.train(_fit_target, x, 10)
+    assert int(resumed.state_dict()["rounds"]) == 2  # 10 Adam steps = 1 round, then this one

@@ -6,6 +6,16 @@ command inside the plant's limits, and ``pi`` is defined on all of ``R^d`` (so t
 estimate can be evaluated anywhere, Thm 5.19). Training is full-batch: each "epoch" is
 one Adam step on the whole objective (5.81), run after every new data point; the
 optimiser's moments persist across points and are part of the checkpoint.
+
+With ``widen_to`` the hidden layers grow from ``width`` to ``widen_to`` units after ``widen_after``
+training rounds (one round per learner update). The new units start with zero outgoing weights
+(and the old units receive nothing from them), so ``pi`` is exactly the same function at that
+moment and the run's first rows are those of the narrow network; only the capacity to fit grows.
+This is the zero-initialised variant of function-preserving widening (cf. Net2WiderNet, Chen,
+Goodfellow and Shlens 2016, "Net2Net: accelerating learning via knowledge transfer", ICLR; their
+copies of existing units would stay identical under Adam, whose step is invariant to the scale of
+a gradient). Why (docs/results.md, 2026-12-21): inside X_c on sim-arm the 64-unit network misses by
+2.5-3.6 mm in the forward model itself, where (5.81) allows a few hundredths of a millimetre.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from aiml.errors import UsageError
 from aiml.protocols import InverseLoss, PluginContext, Problem, StateDict
+from aiml.running.config import older_runs
 
 
 class MLPInverse:
@@ -46,6 +57,20 @@ class MLPInverse:
             description="weight of sum_points sum_inputs relu(|z| - logit_limit)^2 added to the objective (5.81) "
             "while training (x units squared per unit z^2); 0 = off",
         )
+        widen_to: int | None = Field(
+            None,
+            ge=1,
+            le=4096,
+            description="units per hidden layer after `widen_after` training rounds (count); None = the width "
+            "stays `width`. The widening keeps pi unchanged (new units start with zero outgoing weights)",
+            json_schema_extra=older_runs(None),
+        )
+        widen_after: int = Field(
+            300,
+            ge=0,
+            description="training rounds (count; one per learner update, i.e. per data point at batch 1, "
+            "bootstrap included) before the hidden layers grow to `widen_to`",
+        )
         initial_output: Literal["u0", "centre"] = Field(
             "u0",
             description="what pi outputs before any training: the plant's u0 everywhere (output bias at "
@@ -65,13 +90,12 @@ class MLPInverse:
         box = problem.bounding_box
         self._x_centre = torch.as_tensor((box.low_array + box.high_array) / 2, **dd)
         self._x_half = torch.as_tensor(box.width / 2, **dd)
-        layers: list[torch.nn.Module] = []
-        sizes = [problem.d] + [config.width] * config.hidden_layers
-        for fan_in, fan_out in pairwise(sizes):
-            layers += [torch.nn.Linear(fan_in, fan_out), torch.nn.ReLU()]
-        layers.append(torch.nn.Linear(sizes[-1], problem.m))
-        self.net = torch.nn.Sequential(*layers).to(**dd)
-        generator = torch.Generator().manual_seed(int(ctx.torch_seed))
+        if config.widen_to is not None and config.widen_to < config.width:
+            raise UsageError(f"inverse.widen_to = {config.widen_to} is narrower than inverse.width = {config.width}")
+        self._d_in, self._m, self._seed = problem.d, problem.m, int(ctx.torch_seed)
+        self._rounds: int | None = 0  # training rounds so far (None: unknown, from an older checkpoint)
+        self.net = self._build(config.width)
+        generator = torch.Generator().manual_seed(self._seed)
         with torch.no_grad():  # PyTorch's default init, but from the run's own generator
             for layer in self.net:
                 if isinstance(layer, torch.nn.Linear):
@@ -82,6 +106,69 @@ class MLPInverse:
             if config.initial_output == "u0" and problem.u0 is not None:
                 self._start_at(np.asarray(problem.u0, dtype=np.float64), problem)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+
+    def _build(self, width: int) -> torch.nn.Sequential:
+        """``hidden_layers`` ReLU layers of ``width`` units and a linear output layer, float64 on the device."""
+        layers: list[torch.nn.Module] = []
+        sizes = [self._d_in] + [width] * self.config.hidden_layers
+        for fan_in, fan_out in pairwise(sizes):
+            layers += [torch.nn.Linear(fan_in, fan_out), torch.nn.ReLU()]
+        layers.append(torch.nn.Linear(sizes[-1], self._m))
+        return torch.nn.Sequential(*layers).to(dtype=torch.float64, device=self.device)
+
+    @property
+    def hidden_width(self) -> int:
+        """Units per hidden layer now (``width``, or ``widen_to`` once widened)."""
+        first = self.net[0]
+        assert isinstance(first, torch.nn.Linear)
+        return int(first.out_features)
+
+    def widen(self, width: int) -> None:
+        """Grow every hidden layer to ``width`` units without changing ``pi`` (see the module docstring).
+
+        New units get PyTorch's default uniform incoming weights and biases from a generator seeded by
+        the run (so a resumed run widens identically); their outgoing weights, and the old units'
+        weights from them, are zero. Adam's moments of the old entries are kept, the new ones start at 0.
+        """
+        old_width = self.hidden_width
+        if width <= old_width:
+            return
+        with torch.random.fork_rng(devices=[]):  # the layers' own default init must not move the global RNG
+            old, new = self.net, self._build(width)
+        generator = torch.Generator().manual_seed(self._seed + 7919 * width)
+        linears = [layer for layer in new if isinstance(layer, torch.nn.Linear)]
+        old_linears = [layer for layer in old if isinstance(layer, torch.nn.Linear)]
+        moved: dict[int, torch.nn.Parameter] = {}
+        with torch.no_grad():
+            for layer, before in zip(linears, old_linears, strict=True):
+                rows, cols = before.weight.shape
+                bound = 1.0 / np.sqrt(layer.in_features)
+                weight, bias = (
+                    torch.empty(t.shape, dtype=torch.float64)
+                    .uniform_(-bound, bound, generator=generator)
+                    .to(self.device)
+                    for t in (layer.weight, layer.bias)
+                )
+                weight[:rows, cols:] = 0.0  # the old units (and the outputs) receive nothing from new units
+                weight[:rows, :cols] = before.weight
+                bias[:rows] = before.bias
+                layer.weight.copy_(weight)
+                layer.bias.copy_(bias)
+                moved[id(before.weight)], moved[id(before.bias)] = layer.weight, layer.bias
+        self.net = new
+        previous = self.optimizer
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
+        for param in old.parameters():
+            slot = previous.state.get(param)
+            if not slot:
+                continue
+            target = moved[id(param)]
+            grown = {}
+            for key in ("exp_avg", "exp_avg_sq"):
+                value = torch.zeros_like(target)
+                value[tuple(slice(0, n) for n in slot[key].shape)] = slot[key]
+                grown[key] = value
+            self.optimizer.state[target] = {"step": slot["step"].clone(), **grown}
 
     def _start_at(self, u0: np.ndarray, problem: Problem) -> None:
         """Make ``pi(x) ~ u0`` for every ``x`` in the box: the output bias at ``logit(u0)``.
@@ -111,6 +198,7 @@ class MLPInverse:
         """``epochs`` full-batch Adam steps on ``loss(pi(points), points)`` plus the logit penalty;
         the last value of ``loss`` (without the penalty)."""
         value = float("nan")
+        self._widen_when_due(epochs)
         limit, weight = self.config.logit_limit, self.config.logit_penalty
         for _ in range(epochs):
             self.optimizer.zero_grad(set_to_none=True)
@@ -122,11 +210,23 @@ class MLPInverse:
             total.backward()
             self.optimizer.step()
             value = float(objective.detach())
+        self._rounds = (self._rounds or 0) + 1
         return value
+
+    def _widen_when_due(self, epochs: int) -> None:
+        """Widen to ``widen_to`` once ``widen_after`` rounds are done (also in a run branched or resumed later)."""
+        if self._rounds is None:  # a checkpoint from before the counter: Adam counts epochs x rounds
+            slot = self.optimizer.state.get(next(iter(self.net.parameters())))
+            self._rounds = int(float(slot["step"])) // max(1, epochs) if slot else 0
+        target = self.config.widen_to
+        if target is not None and self._rounds >= self.config.widen_after and self.hidden_width < target:
+            self.widen(target)
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> StateDict:
         state: StateDict = {f"net.{k}": v.detach().cpu().numpy().copy() for k, v in self.net.state_dict().items()}
+        if self._rounds is not None:
+            state["rounds"] = np.asarray(self._rounds, dtype=np.int64)
         for i, param in enumerate(self.net.parameters()):
             slot = self.optimizer.state.get(param)
             if slot:
@@ -141,7 +241,12 @@ class MLPInverse:
             for k, v in state.items()
             if k.startswith("net.")
         }
+        stored_width = int(weights["0.weight"].shape[0]) if "0.weight" in weights else self.hidden_width
+        if stored_width != self.hidden_width:  # a checkpoint from before or after a widening
+            with torch.random.fork_rng(devices=[]):
+                self.net = self._build(stored_width)
         self.net.load_state_dict(weights)
+        self._rounds = int(np.asarray(state["rounds"])) if "rounds" in state else None
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
         for i, param in enumerate(self.net.parameters()):
             if f"adam.{i}.step" in state:
