@@ -325,3 +325,28 @@ def test_a_branch_of_a_run_shares_its_rows_up_to_the_checkpoint_and_takes_the_ch
     full, branched = _rows(tmp_path / "full.h5")[0], _rows(tmp_path / "same.h5")[0]
     _assert_same_rows(full, branched, 16)
     _assert_same_rows(full, _rows(tmp_path / "changed.h5")[0], 8)
+
+
+def test_a_run_that_widens_its_inverse_resumes_bit_identically_before_and_after_the_widening(tmp_path, fast_raw):
+    """`inverse.widen_to`: resumed from a checkpoint before the widening or after it, the run is the
+    uninterrupted one row for row, and its rows up to the widening are those of the narrow run."""
+    narrow = {**fast_raw, "inverse": {"name": "mlp", "width": 8}}
+    wide = {**fast_raw, "inverse": {"name": "mlp", "width": 8, "widen_to": 24, "widen_after": 8}}
+    _run(wide, tmp_path / "full.h5", 16)
+    _run(narrow, tmp_path / "narrow.h5", 16)
+    full = _rows(tmp_path / "full.h5")[0]
+    _assert_same_rows(full, _rows(tmp_path / "narrow.h5")[0], 9)  # row 9 is the first after 8 rounds
+    assert not np.array_equal(full["u"][9:16], _rows(tmp_path / "narrow.h5")[0]["u"][9:16])
+    with RunFile.open(tmp_path / "full.h5") as run:
+        inverse = run.read_checkpoint(16)[0]["inverse"]
+    assert inverse["net.0.weight"].shape == (24, 2) and int(inverse["rounds"]) == 16
+    for stop in (5, 12):  # its last checkpoint holds the 8-unit net, then the 24-unit one
+        _run(wide, tmp_path / f"stop{stop}.h5", stop)
+        with RunFile.open(tmp_path / f"stop{stop}.h5") as run:
+            assert run.read_checkpoint(stop)[0]["inverse"]["net.0.weight"].shape[0] == (8 if stop < 8 else 24)
+        session = reopen(tmp_path / f"stop{stop}.h5", writable=True, budget=16)
+        try:
+            explore(session)
+        finally:
+            session.close()
+        _assert_same_rows(full, _rows(tmp_path / f"stop{stop}.h5")[0], 16)
