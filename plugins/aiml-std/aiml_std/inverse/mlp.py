@@ -26,7 +26,7 @@ from typing import Literal
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from aiml.errors import UsageError
 from aiml.protocols import InverseLoss, PluginContext, Problem, StateDict
@@ -58,11 +58,12 @@ class MLPInverse:
             "while training (x units squared per unit z^2); 0 = off",
         )
         widen_to: int | None = Field(
-            None,
+            256,
             ge=1,
             le=4096,
-            description="units per hidden layer after `widen_after` training rounds (count); None = the width "
-            "stays `width`. The widening keeps pi unchanged (new units start with zero outgoing weights)",
+            description="units per hidden layer after `widen_after` training rounds (count); None (or = width) "
+            "keeps the width. The widening keeps pi unchanged (new units start with zero outgoing weights). "
+            "Default since 2026-12-21 (runs made before resume without it)",
             json_schema_extra=older_runs(None),
         )
         widen_after: int = Field(
@@ -77,6 +78,13 @@ class MLPInverse:
             "logit(u0); the bootstrap then explores around u0, where the first data "
             "are) or the centre of the limits (PyTorch's default initialisation, sigmoid(~0))",
         )
+
+        @model_validator(mode="after")
+        def _no_widening_is_none(self) -> MLPInverse.Config:
+            """``widen_to = width`` (how a TOML file, which has no null, says "no widening") is stored as None."""
+            if self.widen_to == self.width:
+                self.widen_to = None
+            return self
 
     def __init__(self, config: Config, ctx: PluginContext) -> None:
         if ctx.problem is None:
