@@ -146,7 +146,6 @@ class MLPInverse:
         generator = torch.Generator().manual_seed(self._seed + 7919 * width)
         linears = [layer for layer in new if isinstance(layer, torch.nn.Linear)]
         old_linears = [layer for layer in old if isinstance(layer, torch.nn.Linear)]
-        moved: dict[int, torch.nn.Parameter] = {}
         with torch.no_grad():
             for layer, before in zip(linears, old_linears, strict=True):
                 rows, cols = before.weight.shape
@@ -162,15 +161,13 @@ class MLPInverse:
                 bias[:rows] = before.bias
                 layer.weight.copy_(weight)
                 layer.bias.copy_(bias)
-                moved[id(before.weight)], moved[id(before.bias)] = layer.weight, layer.bias
         self.net = new
         previous = self.optimizer
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
-        for param in old.parameters():
+        for param, target in zip(old.parameters(), self.net.parameters(), strict=True):  # the same order
             slot = previous.state.get(param)
             if not slot:
                 continue
-            target = moved[id(param)]
             grown = {}
             for key in ("exp_avg", "exp_avg_sq"):
                 value = torch.zeros_like(target)
