@@ -124,10 +124,28 @@ def task_parameters(inverse: Any, value: float | None) -> np.ndarray | None:
     return p
 
 
-def summarise(result: dict[str, np.ndarray]) -> dict[str, Any]:
-    """The statistics ``aiml evaluate --json`` prints (plant units)."""
+def summarise(result: dict[str, np.ndarray], certainty: float | None = None) -> dict[str, Any]:
+    """The statistics ``aiml evaluate --json`` prints (plant units).
+
+    With the method's ``certainty`` c the targets are also split at the estimate: inside X~_c
+    (estimate < c, where (5.80) promises the error) and outside it, with each side's count and mean
+    error. The grid's mean error is mostly the few targets outside X~_c once X~_c covers most of X
+    (docs/results.md, 2026-12-21): the split says which side a mean comes from. The mean estimate
+    is kept (thesis figure 6.16 plots it), the median beside it, because one target far outside
+    X~_c can carry an estimate of metres.
+    """
     error, estimate = result["error"], result["estimate"]
-    extra = {"parameters": [float(v) for v in result["parameters"][0]]} if "parameters" in result else {}
+    extra: dict[str, Any] = {}
+    if "parameters" in result:
+        extra["parameters"] = [float(v) for v in result["parameters"][0]]
+    if certainty is not None:
+        inside = estimate < certainty
+        extra |= {
+            "certainty": float(certainty),
+            "inside_xc_targets": int(inside.sum()),
+            "inside_xc_mean_error": float(np.mean(error[inside])) if inside.any() else None,
+            "outside_xc_mean_error": float(np.mean(error[~inside])) if (~inside).any() else None,
+        }
     return {
         **extra,
         "n_targets": len(error),
@@ -136,7 +154,25 @@ def summarise(result: dict[str, np.ndarray]) -> dict[str, Any]:
         "median_error": float(np.median(error)),
         "max_error": float(np.max(error)),
         "mean_estimate": float(np.mean(estimate)),
+        "median_estimate": float(np.median(estimate)),
         "std_estimate": float(np.std(estimate)),
         "bound_holds_fraction": float(np.mean(result["bound_holds"])),
         "settled_fraction": float(np.mean(result["settled"])),
     }
+
+
+def split_text(summary: dict[str, Any], scale: float, unit: str) -> str:
+    """``"127 inside X~_c at 1.88 mm, 10 outside at 31.77 mm"``: the split of :func:`summarise` ("" without one)."""
+    if "inside_xc_targets" not in summary:
+        return ""
+    inside = summary["inside_xc_targets"]
+    parts = []
+    for label, count, key in (
+        ("inside X~_c", inside, "inside_xc_mean_error"),
+        ("outside", summary["n_targets"] - inside, "outside_xc_mean_error"),
+    ):
+        if count:
+            parts.append(f"{count} {label} at {summary[key] * scale:.2f} {unit}")
+        else:
+            parts.append(f"none {label}")
+    return ", ".join(parts)

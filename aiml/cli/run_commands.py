@@ -28,6 +28,7 @@ def _loop_with_progress(session: Any, quiet: bool, evaluator: Any = None) -> Any
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from aiml.analysis.evaluate import split_text
     from aiml.running.callbacks import RichProgress
     from aiml.running.loop import StopFlag
     from aiml.running.session import explore
@@ -75,8 +76,9 @@ def _loop_with_progress(session: Any, quiet: bool, evaluator: Any = None) -> Any
                 def show(summary: dict[str, Any]) -> None:
                     progress.console.print(
                         f"n={summary['n_points']}: {summary['targets']} mean error "
-                        f"{summary['mean_error'] * scale:.2f} {unit} (estimate {summary['mean_estimate'] * scale:.2f}"
-                        f" {unit}), bound holds at {100 * summary['bound_holds_fraction']:.1f} %",
+                        f"{summary['mean_error'] * scale:.2f} {unit} ({split_text(summary, scale, unit)}; median "
+                        f"estimate {summary['median_estimate'] * scale:.2f} {unit}), bound holds at "
+                        f"{100 * summary['bound_holds_fraction']:.1f} %",
                         highlight=False,
                     )
 

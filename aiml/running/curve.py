@@ -49,7 +49,7 @@ def evaluate_session(
         session.resolved.config.run.device,
         parameters,
     )
-    summary = summarise(result)
+    summary = summarise(result, learner.method.c)
     summary.update(
         {
             "targets": target_name,

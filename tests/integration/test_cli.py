@@ -60,6 +60,10 @@ def test_evaluate_without_run_file_uses_the_newest_and_prints_json(short_run):
         group = f["evaluations"]["grid137@12"]
         assert group["error"].shape == (137,) and group["reached"].shape == (137, 2)
         assert np.allclose(np.mean(group["error"][:]), summary["mean_error"])
+        inside = group["estimate"][:] < summary["certainty"]  # the split at the run's c
+        assert summary["inside_xc_targets"] == int(inside.sum())
+        if inside.any():
+            assert np.isclose(summary["inside_xc_mean_error"], np.mean(group["error"][:][inside]))
 
 
 def test_evaluate_with_a_targets_file(short_run, tmp_path):
