@@ -9,9 +9,13 @@ outside ``X~_c`` (estimate < c) are split into three distances:
 
 With ``--optimise STEPS`` it also minimises (5.81)'s integrand per target, starting from ``pi(x)``
 (Adam on ``u``, clamped to the limits; with and without the bound term): the miss that the
-objective itself would leave, against the one the network leaves. Nothing is written to the run.
+objective itself would leave, against the one the network leaves. With ``--distances K`` it lists
+the targets outside ``X~_c`` with their error and their distance to ``X~_c`` on the ``K x K`` map of
+``aiml report`` (a target missed by about its distance was extrapolated to sensibly; one missed by far
+more was not). Nothing is written to the run.
 
-Usage: ``python bench/error_decomposition.py RUN.h5 --at N [--targets grid137] [--optimise 1500] [--json OUT]``.
+Usage: ``python bench/error_decomposition.py RUN.h5 --at N [--targets grid137] [--optimise 1500]
+[--distances 120] [--json OUT]``.
 """
 
 from __future__ import annotations
@@ -60,12 +64,37 @@ def per_target_optimum(session: Any, targets: np.ndarray, steps: int, use_bound:
     return {"model_miss": summary(miss), "command_moved_median": round(float(np.median(moved)), 5)}
 
 
+def distances_to_xc(
+    run: Path, at: int, k: int, targets: np.ndarray, error: np.ndarray, outside: np.ndarray
+) -> list[dict[str, Any]]:
+    """Each target outside X~_c: its error and its distance to the nearest X~_c cell of the ``k x k`` map (mm)."""
+    from aiml.analysis.report.maps import maps_at
+
+    maps = maps_at(run, at, k)
+    grid_x, grid_y = np.meshgrid(*maps.axes, indexing="ij")
+    cells = np.stack([grid_x[maps.xc], grid_y[maps.xc]], axis=1)
+    rows = []
+    for target, err in zip(targets[outside], error[outside], strict=True):
+        distance = float(np.min(np.linalg.norm(cells - target, axis=1))) if len(cells) else None
+        rows.append(
+            {
+                "target": [round(float(v), 4) for v in target],
+                "error_mm": round(1000 * float(err), 2),
+                "distance_to_xc_mm": None if distance is None else round(1000 * distance, 2),
+            }
+        )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path)
     parser.add_argument("--at", type=int, required=True, help="the evaluation's number of points")
     parser.add_argument("--targets", default="grid137", help="the evaluation's target set")
     parser.add_argument("--optimise", type=int, default=0, help="Adam steps of the per-target optimum (0 = skip)")
+    parser.add_argument(
+        "--distances", type=int, default=0, help="map size K for the outside targets' distances (0 = skip)"
+    )
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
 
@@ -96,6 +125,11 @@ def main() -> None:
                 "model_error": summary(np.linalg.norm(reached - predicted, axis=1)[mask]),
                 "estimate": summary(estimate[mask]),
             }
+        if args.distances:
+            plant_error = np.linalg.norm(reached - targets, axis=1)
+            result["outside_xc_targets"] = distances_to_xc(
+                args.run, args.at, args.distances, targets, plant_error, ~inside
+            )
         if args.optimise and inside.any():
             result["per_target_optimum_inside_xc"] = {
                 "steps": args.optimise,
