@@ -64,14 +64,11 @@ def evaluate(
     table.add_column("statistic")
     table.add_column(f"value ({unit})", justify="right")
     for key in ("mean_error", "std_error", "median_error", "max_error", "mean_estimate", "median_estimate"):
-        if key in summary:  # median_estimate: evaluations made before it was recorded have none
-            table.add_row(key.replace("_", " "), f"{summary[key] * scale:.3f}")
-    for side, key in (("inside", "inside_xc_mean_error"), ("outside", "outside_xc_mean_error")):
-        if "inside_xc_targets" in summary:
-            count = summary["inside_xc_targets"]
-            count = count if side == "inside" else summary["n_targets"] - count
-            value = "-" if summary[key] is None else f"{summary[key] * scale:.3f}"
-            table.add_row(f"mean error, {count} targets {side} X~_c", value)
+        table.add_row(key.replace("_", " "), f"{summary[key] * scale:.3f}")
+    inside = summary["inside_xc_targets"]
+    for count, side in ((inside, "inside"), (summary["n_targets"] - inside, "outside")):
+        value = summary[f"{side}_xc_mean_error"]
+        table.add_row(f"mean error, {count} targets {side} X~_c", "-" if value is None else f"{value * scale:.3f}")
     table.add_row("bound holds", f"{100 * summary['bound_holds_fraction']:.1f} %")
     table.add_row("settled", f"{100 * summary['settled_fraction']:.1f} %")
     from rich.console import Console
