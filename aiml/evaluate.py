@@ -4,6 +4,7 @@ from aiml.analysis.evaluate import (
     MAX_TARGETS,
     load_targets,
     reach,
+    split_text,
     summarise,
     task_parameters,
 )
@@ -12,6 +13,7 @@ __all__ = [
     "MAX_TARGETS",
     "load_targets",
     "reach",
+    "split_text",
     "summarise",
     "task_parameters",
 ]
