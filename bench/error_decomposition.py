@@ -116,17 +116,17 @@ def main() -> None:
         with torch.no_grad():
             predicted = session.plugins.forward.predict(as_tensor(commands, session.learner.device)).cpu().numpy()
         inside = estimate < session.learner.method.c
+        plant_error = np.linalg.norm(reached - targets, axis=1)
         result: dict[str, Any] = {"run": args.run.name, "at": args.at, "targets": args.targets}
         for name, mask in (("inside_xc", inside), ("outside_xc", ~inside)):
             result[name] = {
                 "count": int(mask.sum()),
-                "plant_error": summary(np.linalg.norm(reached - targets, axis=1)[mask]),
+                "plant_error": summary(plant_error[mask]),
                 "model_miss": summary(np.linalg.norm(predicted - targets, axis=1)[mask]),
                 "model_error": summary(np.linalg.norm(reached - predicted, axis=1)[mask]),
                 "estimate": summary(estimate[mask]),
             }
         if args.distances:
-            plant_error = np.linalg.norm(reached - targets, axis=1)
             result["outside_xc_targets"] = distances_to_xc(
                 args.run, args.at, args.distances, targets, plant_error, ~inside
             )
