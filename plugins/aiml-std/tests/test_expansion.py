@@ -356,3 +356,44 @@ def test_a_target_step_gives_way_to_the_command_with_the_larger_proven_gain():
     explorer._target_lower_bound = lambda ctx, target: np.inf  # type: ignore[method-assign]
     kept = explorer.propose(_context(forward, inverse, U, X, np.random.default_rng(6)))
     np.testing.assert_array_equal(kept, target)
+
+
+def _tell(explorer: Expansion, forward, inverse, U, X, u: np.ndarray, x: np.ndarray | None):
+    """Let ``explorer`` score its pending expansion step ``u`` with outcome ``x`` (``None``: did not settle)."""
+    data_u, data_x = (U, X) if x is None else (np.vstack([U, u]), np.vstack([X, x]))
+    explorer._record_pending(_context(forward, inverse, data_u, data_x, np.random.default_rng(0)))
+
+
+def test_the_trust_region_in_u_shrinks_after_a_wrong_prediction_and_grows_after_a_right_one():
+    forward, inverse, U, X = _models()
+    explorer = Expansion(
+        Expansion.Config(adapt_trust_region=True, uncertainty_limit=0.4, uncertainty_floor=0.05),
+        PluginContext(rng=np.random.default_rng(0)),
+    )
+    assert explorer.trust_limit == 0.4
+    first = _first_command(explorer, _context(forward, inverse, U, X, np.random.default_rng(1)))
+    predicted_gain = explorer._pending_gain[0]
+    assert predicted_gain > 0.0
+    _tell(explorer, forward, inverse, U, X, first.u, X[3])  # it landed on a known configuration: rho = 0
+    assert explorer.trust_limit == 0.2
+    second = _first_command(explorer, _context(forward, inverse, U, X, np.random.default_rng(2)))
+    with torch.no_grad():
+        _, s = forward.predict_with_error_scale(torch.as_tensor(second.u))
+    assert float(s.max()) <= 0.2  # the next candidate comes from the smaller region
+    _tell(explorer, forward, inverse, U, X, second.u, second.predicted_x)  # as predicted: rho = 1
+    assert explorer.trust_limit == 0.4  # doubled, capped at uncertainty_limit
+    for _ in range(4):  # unsettled steps made no gain: halved down to the floor, not below
+        step = _first_command(explorer, _context(forward, inverse, U, X, np.random.default_rng(3)))
+        _tell(explorer, forward, inverse, U, X, step.u, None)
+    assert explorer.trust_limit == 0.05
+    restored = Expansion(explorer.config, PluginContext(rng=np.random.default_rng(0)))
+    restored.load_state_dict({k: np.asarray(v).copy() for k, v in explorer.state_dict().items()})
+    assert restored.trust_limit == 0.05
+
+
+def test_without_adaptation_the_trust_region_in_u_stays_fixed():
+    forward, inverse, U, X = _models()
+    explorer = Expansion(Expansion.Config(uncertainty_limit=0.4), PluginContext(rng=np.random.default_rng(0)))
+    step = _first_command(explorer, _context(forward, inverse, U, X, np.random.default_rng(1)))
+    _tell(explorer, forward, inverse, U, X, step.u, X[3])
+    assert explorer.trust_limit == 0.4

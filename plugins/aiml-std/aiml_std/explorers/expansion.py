@@ -18,7 +18,15 @@ An expansion step therefore chooses a *command*, not a target (:class:`CommandPr
 2. a trust region in ``U``: only candidates whose error scale ``s(u)`` (Def. 5.17, in [0, 1]
    for a unit kernel) stays below ``uncertainty_limit`` count: the forward model's
    prediction there is still informed by data, and each step moves at most about half a
-   length-scale beyond the tried commands, whatever the plant's length-scales are;
+   length-scale beyond the tried commands, whatever the plant's length-scales are. With
+   ``adapt_trust_region`` the limit follows the ratio of the gain each expansion step made to the
+   gain it was predicted to make, as a trust-region radius does (Nocedal & Wright 2006, *Numerical
+   Optimization*, Algorithm 4.1): halved when the ratio falls under 1/4, doubled (up to
+   ``uncertainty_limit``) when it exceeds 3/4. Why (measured on sim-arm, docs/learned-settings.md): the
+   candidate farthest from the data by its prediction is, at the fixed limit 0.5, mostly an
+   extrapolation artefact (predicted gains of 100-500 mm, real ones of 6-13 mm), while candidates with
+   ``s <= 0.05`` made real gains of 23-49 mm at 300-600 points; which level is trustworthy depends on
+   the plant and on ``n``, so the run measures it;
 3. optionally (``unsettled_radius > 0``; off by default, see docs/results.md: on sim-arm it
    stopped the waste but did not improve coverage over 5 seeds) away from commands that did
    not settle: a candidate closer than ``unsettled_radius``
@@ -86,6 +94,18 @@ class Expansion:
             gt=0.0,
             lt=1.0,
             description="trust region in U: largest error scale s(u) (-) of a candidate (0 = at the data, 1 = no data)",
+        )
+        adapt_trust_region: bool = Field(
+            False,
+            description="adapt the trust region in U to the expansion steps' gain ratio (made / predicted gain in "
+            "fill distance): halved under 1/4, doubled above 3/4, between uncertainty_floor and uncertainty_limit "
+            "(Nocedal & Wright 2006, Alg. 4.1)",
+        )
+        uncertainty_floor: float = Field(
+            0.01,
+            gt=0.0,
+            lt=1.0,
+            description="smallest trust region in U that the adaptation may reach, as an error scale s(u) (-)",
         )
         unsettled_radius: float = Field(
             0.0,
@@ -160,6 +180,8 @@ class Expansion:
         self._pending_targets, self._pending_target_start = 0, 0
         self._follow_ups: list[np.ndarray] = []  # targets still to propose at new outcomes (``follow_up``)
         self._consolidate_accumulator = 0.0
+        self._pending_gain: list[float] = []  # the predicted gain (m) of each pending expansion step
+        self._trust_limit = config.uncertainty_limit  # the trust region in U now (``adapt_trust_region``)
 
     # ------------------------------------------------------------------ schedule
     def share(self) -> float:
@@ -207,10 +229,14 @@ class Expansion:
         data_u, data_x = np.asarray(ctx.data_u), np.asarray(ctx.data_x)
         threshold = max(ctx.target_separation, ctx.c)
         expansion_rows = []
-        for start, u in zip(self._pending_n, self._pending_u, strict=True):
+        gains = self._pending_gain
+        if len(gains) != len(self._pending_n):  # steps of an older checkpoint: no predicted gain
+            gains = [np.nan] * len(self._pending_n)
+        for start, u, predicted in zip(self._pending_n, self._pending_u, gains, strict=True):
             index = self._data_index(data_u, start, u)
             expansion_rows.append(index)
             self._outcomes.append(self._novel(data_x, index, threshold))
+            self._adapt_trust_limit(data_x, index, predicted)
             if self._outcomes[-1] and index is not None:
                 self._follow_ups += [data_x[index].copy() for _ in range(self.config.follow_up)]
         if self._pending_targets:  # (5.83) steps: the batch's other new data rows, in order; unsettled ones failed
@@ -218,8 +244,31 @@ class Expansion:
             rows = [i for i in range(start, len(data_x)) if i not in expansion_rows][: self._pending_targets]
             self._target_outcomes += [self._novel(data_x, i, threshold) for i in rows]
             self._target_outcomes += [False] * (self._pending_targets - len(rows))
-        self._pending_n, self._pending_u = [], []
+        self._pending_n, self._pending_u, self._pending_gain = [], [], []
         self._pending_targets, self._pending_target_start = 0, 0
+
+    def _adapt_trust_limit(self, data_x: np.ndarray, index: int | None, predicted: float) -> None:
+        """Trust-region update from one expansion step: ``rho`` = gain made / gain predicted (fill distance).
+
+        The gain made is the distance of the step's outcome from every earlier one (0 if it did not settle
+        or has no earlier row); a step of an older checkpoint (no predicted gain) changes nothing.
+        """
+        cfg = self.config
+        if not cfg.adapt_trust_region or not np.isfinite(predicted):
+            return
+        made = 0.0
+        if index is not None and index > 0:
+            made = float(min_distance(data_x[index][None], data_x[:index])[0])
+        rho = made / max(predicted, 1e-12)
+        if rho < 0.25:
+            self._trust_limit = max(cfg.uncertainty_floor, 0.5 * self._trust_limit)
+        elif rho > 0.75:
+            self._trust_limit = min(cfg.uncertainty_limit, 2.0 * self._trust_limit)
+
+    @property
+    def trust_limit(self) -> float:
+        """The trust region in U now: the largest error scale ``s(u)`` a candidate command may have (-)."""
+        return self._trust_limit
 
     @staticmethod
     def _novel(data_x: np.ndarray, index: int | None, threshold: float) -> bool:
@@ -246,6 +295,7 @@ class Expansion:
                 self._accumulator -= 1.0
                 self._pending_n.append(len(ctx.data_x))
                 self._pending_u.append(np.asarray(proposal.u, dtype=np.float64).copy())
+                self._pending_gain.append(step[2])
                 return proposal
         self._accumulator = min(self._accumulator, 1.0)
         if self._follow_ups:  # a new outcome of an expansion step: apply the inverse there
@@ -304,8 +354,9 @@ class Expansion:
     @torch.no_grad()
     def _expansion_step(
         self, ctx: ExplorationContext, gain: Literal["predicted", "lower-bound"]
-    ) -> tuple[CommandProposal, float] | None:
-        """The best candidate command by ``gain`` and its gain (m), or ``None`` if no candidate qualifies."""
+    ) -> tuple[CommandProposal, float, float] | None:
+        """The best candidate command by ``gain``, its gain and its predicted gain in fill distance (m), or
+        ``None`` if no candidate qualifies."""
         if len(ctx.data_x) == 0:
             return None
         # steps from the inverse's own commands for the reached configurations: the new command stays
@@ -319,7 +370,7 @@ class Expansion:
             k = ctx.n_parameters
             rows = origin % len(ctx.data_x)  # base rows: pi(x_i), then (step_from) u_i
             phi = torch.cat([phi, as_tensor(ctx.data_x[rows, -k:], ctx.device)], dim=1)
-        keep = np.flatnonzero(s.max(dim=1).values.cpu().numpy() <= self.config.uncertainty_limit)
+        keep = np.flatnonzero(s.max(dim=1).values.cpu().numpy() <= self._trust_limit)
         if not keep.size:
             return None
         cand, phi_np = cand[keep], phi.cpu().numpy()[keep]
@@ -331,12 +382,14 @@ class Expansion:
             mask = preferred(ctx, phi_np)
             if mask.any():
                 keep, cand, phi_np = keep[mask], cand[mask], phi_np[mask]
-        value = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
+        predicted = min_distance(phi_np, ctx.filled_points())  # a batch's pending targets count as data
+        value = predicted
         if gain == "lower-bound":  # (5.53) for a command: the gain surely made
             bound = ErrorBound.of(ctx.beta, len(ctx.beta), getattr(ctx, "floor", None))
-            value = value - bound.norm(s[torch.as_tensor(keep, device=s.device)]).cpu().numpy()
+            value = predicted - bound.norm(s[torch.as_tensor(keep, device=s.device)]).cpu().numpy()
         best = int(np.argmax(value))
-        return CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy()), float(value[best])
+        proposal = CommandProposal(u=cand[best].copy(), predicted_x=phi_np[best].copy())
+        return proposal, float(value[best]), float(predicted[best])
 
     @staticmethod
     def _allowed_by_history(ctx: ExplorationContext, phi: np.ndarray) -> np.ndarray:
@@ -391,6 +444,8 @@ class Expansion:
             "pending_targets": np.asarray([self._pending_targets, self._pending_target_start], dtype=np.int64),
             "follow_ups": np.stack(self._follow_ups) if self._follow_ups else np.zeros((0, 0)),
             "consolidate_accumulator": np.asarray(self._consolidate_accumulator),
+            "pending_gain": np.asarray(self._pending_gain, dtype=np.float64),
+            "trust_limit": np.asarray(self._trust_limit),
         }
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
@@ -410,6 +465,9 @@ class Expansion:
             follow_ups = np.asarray(state.get("follow_ups", np.zeros((0, 0))), dtype=np.float64)
             self._follow_ups = [row.copy() for row in follow_ups] if follow_ups.size else []
             self._consolidate_accumulator = float(np.asarray(state.get("consolidate_accumulator", 0.0)))
+            gains = np.asarray(state.get("pending_gain", np.full(len(self._pending_n), np.nan)), dtype=np.float64)
+            self._pending_gain = [float(v) for v in gains.reshape(-1)]
+            self._trust_limit = float(np.asarray(state.get("trust_limit", self.config.uncertainty_limit)))
         else:  # a checkpoint of an older version: one pending step, scored by its data index
             pending = int(np.asarray(state["pending"]))
             self._pending_n = [pending] if pending >= 0 else []
