@@ -120,3 +120,46 @@ def test_a_widened_state_loads_into_a_fresh_inverse_and_continues_identically():
     resumed.load_state_dict(older)
     resumed.train(_fit_target, x, 10)
     assert int(resumed.state_dict()["rounds"]) == 2  # 10 Adam steps = 1 round, then this one
+
+
+def _averaged(average_steps: int, widen_to: int | None = None) -> MLPInverse:
+    config = MLPInverse.Config(width=8, widen_to=widen_to, widen_after=2, lr=3e-2, average_steps=average_steps)
+    return MLPInverse(config, PluginContext(rng=np.random.default_rng(0), torch_seed=5, problem=PROBLEM))
+
+
+def test_pi_is_the_mean_then_the_moving_average_of_the_trained_parameters():
+    """The first ``average_steps`` Adam steps are averaged evenly, later ones with weight 1 / average_steps;
+    the raw network trains exactly as without averaging."""
+    x = torch.as_tensor(PROBLEM.bounding_box.grid(8))
+    plain, averaged = _averaged(0), _averaged(4)
+    history = []
+    for _ in range(7):  # one Adam step per round: the raw parameters after each step
+        assert plain.train(_fit_target, x, 1) == averaged.train(_fit_target, x, 1)
+        history.append(torch.nn.utils.parameters_to_vector(averaged.net.parameters()).detach().clone())
+    assert torch.equal(history[-1], torch.nn.utils.parameters_to_vector(plain.net.parameters()).detach())
+    expected = torch.stack(history[:4]).mean(0)
+    for theta in history[4:]:
+        expected = expected + (theta - expected) / 4
+    assert averaged._average is not None
+    mean = torch.nn.utils.parameters_to_vector(averaged._average.parameters()).detach()
+    assert torch.allclose(mean, expected, rtol=0, atol=1e-12)
+    with torch.no_grad():  # pi is the averaged network, not the raw one
+        assert not torch.allclose(averaged.predict(x), plain.predict(x))
+        assert torch.equal(plain.predict(x), plain._command(plain._logits(x), x))
+
+
+def test_the_average_survives_a_checkpoint_and_restarts_at_the_widening():
+    x = torch.as_tensor(PROBLEM.bounding_box.grid(8))
+    original = _averaged(5, widen_to=16)
+    original.train(_fit_target, x, 3)
+    state = original.state_dict()
+    assert int(state["average_updates"]) == 3 and state["average.0.weight"].shape == (8, 2)
+    resumed = _averaged(5, widen_to=16)
+    resumed.load_state_dict(state)
+    for inverse in (original, resumed):
+        inverse.train(_fit_target, x, 3)  # round 2
+    with torch.no_grad():
+        assert torch.equal(resumed.predict(x), original.predict(x))
+    original.train(_fit_target, x, 3)  # round 3 starts by widening: the average restarts from the wide net
+    assert original.hidden_width == 16 and int(original.state_dict()["average_updates"]) == 3
+    assert original.state_dict()["average.0.weight"].shape == (16, 2)

@@ -16,6 +16,11 @@ Goodfellow and Shlens 2016, "Net2Net: accelerating learning via knowledge transf
 copies of existing units would stay identical under Adam, whose step is invariant to the scale of
 a gradient). Why (docs/results.md, 2026-12-21): inside X_c on sim-arm the 64-unit network misses by
 2.5-3.6 mm in the forward model itself, where (5.81) allows a few hundredths of a millimetre.
+
+With ``average_steps`` (off by default) ``pi`` is an average of the network's parameters over the recent
+Adam steps (Polyak averaging) while Adam trains the raw ones: with a constant learning rate the raw
+network's fit fluctuates from one point to the next, and a run's result would depend on where it stops.
+The average restarts from the network when it is widened.
 """
 
 from __future__ import annotations
@@ -72,6 +77,16 @@ class MLPInverse:
             description="training rounds (count; one per learner update, i.e. per data point at batch 1, "
             "bootstrap included) before the hidden layers grow to `widen_to`",
         )
+        average_steps: int = Field(
+            0,
+            ge=0,
+            le=1_000_000,
+            description="time constant (Adam steps) of an exponential moving average of the network's "
+            "parameters; pi (predict: exploration, evaluation, control) uses the average, training the raw "
+            "parameters (Polyak averaging); 0 = off. Why: with a constant learning rate the raw network's miss "
+            "in its own forward model moves by up to 2-3x between checkpoints 50 points apart (sim-arm, "
+            "docs/learned-settings.md)",
+        )
         initial_output: Literal["u0", "centre"] = Field(
             "u0",
             description="what pi outputs before any training: the plant's u0 everywhere (output bias at "
@@ -114,6 +129,8 @@ class MLPInverse:
             if config.initial_output == "u0" and problem.u0 is not None:
                 self._start_at(np.asarray(problem.u0, dtype=np.float64), problem)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        self._average: torch.nn.Sequential | None = None  # the averaged network (``average_steps``)
+        self._average_updates = 0  # Adam steps averaged since the average (re)started
 
     def _build(self, width: int) -> torch.nn.Sequential:
         """``hidden_layers`` ReLU layers of ``width`` units and a linear output layer, float64 on the device."""
@@ -162,6 +179,8 @@ class MLPInverse:
                 layer.weight.copy_(weight)
                 layer.bias.copy_(bias)
         self.net = new
+        if self._average is not None:  # the average restarts from the widened network (documented above)
+            self._average, self._average_updates = None, 0
         previous = self.optimizer
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
         for param, target in zip(old.parameters(), self.net.parameters(), strict=True):  # the same order
@@ -186,18 +205,42 @@ class MLPInverse:
         unit = np.clip((u0 - problem.limits.low_array) / problem.limits.width, 1e-3, 1 - 1e-3)
         last.bias.copy_(torch.as_tensor(np.log(unit / (1 - unit)), dtype=torch.float64))
 
-    def _logits(self, x: torch.Tensor) -> torch.Tensor:
+    def _logits(self, x: torch.Tensor, net: torch.nn.Module | None = None) -> torch.Tensor:
         if self.config.scale_inputs:
             x = (x - self._x_centre) / self._x_half
-        return self.net(x)
+        return (self.net if net is None else net)(x)
 
     def _command(self, logits: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """The command ``(N, m)`` for output pre-activations ``logits`` at inputs ``x``: inside the limits."""
         return self._low + self._span * torch.sigmoid(logits)
 
     def predict(self, x: torch.Tensor) -> torch.Tensor:
-        """``pi(x)``: ``(N, d)`` -> ``(N, m)``, strictly inside the limits."""
+        """``pi(x)``: ``(N, d)`` -> ``(N, m)``, strictly inside the limits (the averaged network, if any)."""
+        if self._average is not None:
+            return self._command(self._logits(x, self._average), x)
         return self._command(self._logits(x), x)
+
+    def _update_average(self) -> None:
+        """One step of the parameter average: ``a <- a + w (theta - a)``, ``w = max(1 / average_steps, 1 / k)``.
+
+        ``k`` counts the steps since the average started, so the first ``average_steps`` steps are a plain
+        mean (no bias towards the starting weights), later ones an exponential moving average (Polyak &
+        Juditsky 1992, *SIAM J. Control Optim.* 30(4); the moving-average form as in Izmailov et al. 2018).
+        """
+        steps = self.config.average_steps
+        if steps <= 0:
+            return
+        if self._average is None or self._average_updates == 0:
+            with torch.random.fork_rng(devices=[]):
+                self._average = self._build(self.hidden_width)
+            self._average.load_state_dict(self.net.state_dict())
+            self._average_updates = 1
+            return
+        self._average_updates += 1
+        weight = max(1.0 / steps, 1.0 / self._average_updates)
+        with torch.no_grad():
+            for mean, param in zip(self._average.parameters(), self.net.parameters(), strict=True):
+                mean.add_(param - mean, alpha=weight)
 
     def train(self, loss: InverseLoss, points: torch.Tensor, epochs: int) -> float:
         """``epochs`` full-batch Adam steps on ``loss(pi(points), points)`` plus the logit penalty;
@@ -214,6 +257,7 @@ class MLPInverse:
                 total = total + weight * (torch.relu(logits.abs() - limit) ** 2).sum()
             total.backward()
             self.optimizer.step()
+            self._update_average()
             value = float(objective.detach())
         self._rounds = (self._rounds or 0) + 1
         return value
@@ -232,6 +276,9 @@ class MLPInverse:
         state: StateDict = {f"net.{k}": v.detach().cpu().numpy().copy() for k, v in self.net.state_dict().items()}
         if self._rounds is not None:
             state["rounds"] = np.asarray(self._rounds, dtype=np.int64)
+        if self._average is not None:
+            state.update({f"average.{k}": v.detach().cpu().numpy().copy() for k, v in self._average.state_dict().items()})
+            state["average_updates"] = np.asarray(self._average_updates, dtype=np.int64)
         for i, param in enumerate(self.net.parameters()):
             slot = self.optimizer.state.get(param)
             if slot:
@@ -252,6 +299,17 @@ class MLPInverse:
                 self.net = self._build(stored_width)
         self.net.load_state_dict(weights)
         self._rounds = int(np.asarray(state["rounds"])) if "rounds" in state else None
+        average = {
+            k[8:]: torch.as_tensor(np.asarray(v), dtype=torch.float64, device=self.device)
+            for k, v in state.items()
+            if k.startswith("average.")
+        }
+        self._average, self._average_updates = None, 0
+        if average:  # else (averaging off, or a checkpoint from before it): the average starts at the next step
+            with torch.random.fork_rng(devices=[]):
+                self._average = self._build(stored_width)
+            self._average.load_state_dict(average)
+            self._average_updates = int(np.asarray(state["average_updates"]))
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
         for i, param in enumerate(self.net.parameters()):
             if f"adam.{i}.step" in state:
