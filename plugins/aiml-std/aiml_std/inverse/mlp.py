@@ -277,7 +277,8 @@ class MLPInverse:
         if self._rounds is not None:
             state["rounds"] = np.asarray(self._rounds, dtype=np.int64)
         if self._average is not None:
-            state.update({f"average.{k}": v.detach().cpu().numpy().copy() for k, v in self._average.state_dict().items()})
+            averaged = self._average.state_dict().items()
+            state.update({f"average.{k}": v.detach().cpu().numpy().copy() for k, v in averaged})
             state["average_updates"] = np.asarray(self._average_updates, dtype=np.int64)
         for i, param in enumerate(self.net.parameters()):
             slot = self.optimizer.state.get(param)
