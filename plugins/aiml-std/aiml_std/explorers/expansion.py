@@ -24,9 +24,10 @@ An expansion step therefore chooses a *command*, not a target (:class:`CommandPr
    Optimization*, Algorithm 4.1): halved when the ratio falls under 1/4, doubled (up to
    ``uncertainty_limit``) when it exceeds 3/4. Why (measured on sim-arm, docs/learned-settings.md): the
    candidate farthest from the data by its prediction is, at the fixed limit 0.5, mostly an
-   extrapolation artefact (predicted gains of 100-500 mm, real ones of 6-13 mm), while candidates with
-   ``s <= 0.05`` made real gains of 23-49 mm at 300-600 points; which level is trustworthy depends on
-   the plant and on ``n``, so the run measures it;
+   extrapolation artefact (median predicted gains of 79-510 mm after 150 points, real ones of 4-17 mm),
+   while the best candidates with ``s <= 0.05`` made 85-95 % of their predicted gain; which level is
+   trustworthy depends on the plant and on ``n``, so the run measures it (on planar-arm the limit never
+   leaves ``uncertainty_limit``);
 3. optionally (``unsettled_radius > 0``; off by default, see docs/results.md: on sim-arm it
    stopped the waste but did not improve coverage over 5 seeds) away from commands that did
    not settle: a candidate closer than ``unsettled_radius``
