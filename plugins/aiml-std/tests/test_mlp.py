@@ -160,6 +160,10 @@ def test_the_average_survives_a_checkpoint_and_restarts_at_the_widening():
         inverse.train(_fit_target, x, 3)  # round 2
     with torch.no_grad():
         assert torch.equal(resumed.predict(x), original.predict(x))
+    unaveraged = _averaged(0, widen_to=16)  # a branch with averaging switched off uses the raw network
+    unaveraged.load_state_dict(state)
+    with torch.no_grad():
+        assert torch.equal(unaveraged.predict(x), unaveraged._command(unaveraged._logits(x), x))
     original.train(_fit_target, x, 3)  # round 3 starts by widening: the average restarts from the wide net
     assert original.hidden_width == 16 and int(original.state_dict()["average_updates"]) == 3
     assert original.state_dict()["average.0.weight"].shape == (16, 2)

@@ -306,7 +306,7 @@ class MLPInverse:
             if k.startswith("average.")
         }
         self._average, self._average_updates = None, 0
-        if average:  # else (averaging off, or a checkpoint from before it): the average starts at the next step
+        if average and self.config.average_steps > 0:  # else none is kept, or it starts at the next step
             with torch.random.fork_rng(devices=[]):
                 self._average = self._build(stored_width)
             self._average.load_state_dict(average)
