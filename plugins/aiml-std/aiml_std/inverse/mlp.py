@@ -84,8 +84,9 @@ class MLPInverse:
             description="time constant (Adam steps) of an exponential moving average of the network's "
             "parameters; pi (predict: exploration, evaluation, control) uses the average, training the raw "
             "parameters (Polyak averaging); 0 = off. Why: with a constant learning rate the raw network's miss "
-            "in its own forward model moves by up to 2-3x between checkpoints 50 points apart (sim-arm, "
-            "docs/learned-settings.md)",
+            "in its own forward model moves by up to 2-3x between checkpoints 50 points apart; set from the "
+            "first row it made sim-arm runs worse (the average lags while the data grow fast), so it is for a "
+            "run's late phase, e.g. a branch (docs/learned-settings.md 6)",
         )
         initial_output: Literal["u0", "centre"] = Field(
             "u0",
