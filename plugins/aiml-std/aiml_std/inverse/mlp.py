@@ -289,23 +289,23 @@ class MLPInverse:
                 state[f"adam.{i}.exp_avg_sq"] = slot["exp_avg_sq"].detach().cpu().numpy().copy()
         return state
 
-    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
-        weights = {
-            k[4:]: torch.as_tensor(np.asarray(v), dtype=torch.float64, device=self.device)
+    def _tensors(self, state: Mapping[str, np.ndarray], prefix: str) -> dict[str, torch.Tensor]:
+        """The entries of ``state`` whose key starts with ``prefix``, without it, as float64 tensors."""
+        return {
+            k[len(prefix) :]: torch.as_tensor(np.asarray(v), dtype=torch.float64, device=self.device)
             for k, v in state.items()
-            if k.startswith("net.")
+            if k.startswith(prefix)
         }
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
+        weights = self._tensors(state, "net.")
         stored_width = int(weights["0.weight"].shape[0]) if "0.weight" in weights else self.hidden_width
         if stored_width != self.hidden_width:  # a checkpoint from before or after a widening
             with torch.random.fork_rng(devices=[]):
                 self.net = self._build(stored_width)
         self.net.load_state_dict(weights)
         self._rounds = int(np.asarray(state["rounds"])) if "rounds" in state else None
-        average = {
-            k[8:]: torch.as_tensor(np.asarray(v), dtype=torch.float64, device=self.device)
-            for k, v in state.items()
-            if k.startswith("average.")
-        }
+        average = self._tensors(state, "average.")
         self._average, self._average_updates = None, 0
         if average and self.config.average_steps > 0:  # else none is kept, or it starts at the next step
             with torch.random.fork_rng(devices=[]):
