@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from aiml.protocols import PluginContext, Problem
@@ -146,6 +147,30 @@ def test_pi_is_the_mean_then_the_moving_average_of_the_trained_parameters():
     with torch.no_grad():  # pi is the averaged network, not the raw one
         assert not torch.allclose(averaged.predict(x), plain.predict(x))
         assert torch.equal(plain.predict(x), plain._command(plain._logits(x), x))
+
+
+def test_average_share_spans_a_fixed_share_of_the_rounds_so_far():
+    """With ``average_share = a`` the time constant in round r (from 0) is ``a (r + 1) epochs`` steps: it
+    grows with the run, so early rounds follow the trained network closely and late ones average longer."""
+    x = torch.as_tensor(PROBLEM.bounding_box.grid(8))
+    config = MLPInverse.Config(width=8, widen_to=None, lr=3e-2, average_share=0.5)
+    shared = MLPInverse(config, PluginContext(rng=np.random.default_rng(0), torch_seed=5, problem=PROBLEM))
+    plain = _averaged(0)
+    expected: torch.Tensor | None = None
+    updates = 0
+    for round_ in range(6):
+        steps = max(1.0, 0.5 * (round_ + 1) * 2)
+        for _ in range(2):  # the same two Adam steps as the plain network's, then one average step each
+            plain.train(_fit_target, x, 1)
+            theta = torch.nn.utils.parameters_to_vector(plain.net.parameters()).detach().clone()
+            updates += 1
+            expected = theta if expected is None else expected + (theta - expected) * max(1 / steps, 1 / updates)
+        shared.train(_fit_target, x, 2)
+    assert shared._average is not None and expected is not None
+    mean = torch.nn.utils.parameters_to_vector(shared._average.parameters()).detach()
+    assert torch.allclose(mean, expected, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="not both"):
+        MLPInverse.Config(average_steps=10, average_share=0.1)
 
 
 def test_the_average_survives_a_checkpoint_and_restarts_at_the_widening():

@@ -88,6 +88,14 @@ class MLPInverse:
             "first row it made sim-arm runs worse (the average lags while the data grow fast), so it is for a "
             "run's late phase, e.g. a branch (docs/learned-settings.md 6)",
         )
+        average_share: float = Field(
+            0.0,
+            ge=0.0,
+            le=1.0,
+            description="the same average with a time constant that grows with the run: average_share x the "
+            "training rounds so far (one per data point at batch 1) x epochs Adam steps, i.e. the average "
+            "spans a fixed share of the data's history (-); 0 = off; not together with average_steps",
+        )
         initial_output: Literal["u0", "centre"] = Field(
             "u0",
             description="what pi outputs before any training: the plant's u0 everywhere (output bias at "
@@ -101,6 +109,18 @@ class MLPInverse:
             if self.widen_to == self.width:
                 self.widen_to = None
             return self
+
+        @model_validator(mode="after")
+        def _one_average(self) -> MLPInverse.Config:
+            """``average_steps`` and ``average_share`` are two ways to set one time constant."""
+            if self.average_steps > 0 and self.average_share > 0.0:
+                raise ValueError("set average_steps or average_share, not both")
+            return self
+
+        @property
+        def averaging(self) -> bool:
+            """Whether pi is a parameter average (``average_steps`` or ``average_share`` set)."""
+            return self.average_steps > 0 or self.average_share > 0.0
 
     def __init__(self, config: Config, ctx: PluginContext) -> None:
         if ctx.problem is None:
@@ -221,14 +241,21 @@ class MLPInverse:
             return self._command(self._logits(x, self._average), x)
         return self._command(self._logits(x), x)
 
-    def _update_average(self) -> None:
-        """One step of the parameter average: ``a <- a + w (theta - a)``, ``w = max(1 / average_steps, 1 / k)``.
+    def _average_time_constant(self, epochs: int) -> float:
+        """The average's time constant ``K`` in Adam steps: ``average_steps``, or ``average_share`` x rounds x
+        ``epochs`` (at least one step); 0 when pi is not averaged."""
+        if self.config.average_share > 0.0:
+            return max(1.0, self.config.average_share * ((self._rounds or 0) + 1) * epochs)
+        return float(self.config.average_steps)
 
-        ``k`` counts the steps since the average started, so the first ``average_steps`` steps are a plain
-        mean (no bias towards the starting weights), later ones an exponential moving average (Polyak &
-        Juditsky 1992, *SIAM J. Control Optim.* 30(4); the moving-average form as in Izmailov et al. 2018).
+    def _update_average(self, steps: float) -> None:
+        """One step of the parameter average: ``a <- a + w (theta - a)``, ``w = max(1 / K, 1 / k)``.
+
+        ``K`` is the time constant (:meth:`_average_time_constant`); ``k`` counts the steps since the
+        average started, so the first ``K`` steps are a plain mean (no bias towards the starting weights),
+        later ones an exponential moving average (Polyak & Juditsky 1992, *SIAM J. Control Optim.* 30(4);
+        the moving-average form as in Izmailov et al. 2018).
         """
-        steps = self.config.average_steps
         if steps <= 0:
             return
         if self._average is None or self._average_updates == 0:
@@ -249,6 +276,7 @@ class MLPInverse:
         value = float("nan")
         self._widen_when_due(epochs)
         limit, weight = self.config.logit_limit, self.config.logit_penalty
+        average_steps = self._average_time_constant(epochs)
         for _ in range(epochs):
             self.optimizer.zero_grad(set_to_none=True)
             logits = self._logits(points)
@@ -258,7 +286,7 @@ class MLPInverse:
                 total = total + weight * (torch.relu(logits.abs() - limit) ** 2).sum()
             total.backward()
             self.optimizer.step()
-            self._update_average()
+            self._update_average(average_steps)
             value = float(objective.detach())
         self._rounds = (self._rounds or 0) + 1
         return value
@@ -307,7 +335,7 @@ class MLPInverse:
         self._rounds = int(np.asarray(state["rounds"])) if "rounds" in state else None
         average = self._tensors(state, "average.")
         self._average, self._average_updates = None, 0
-        if average and self.config.average_steps > 0:  # else none is kept, or it starts at the next step
+        if average and self.config.averaging:  # else none is kept, or it starts at the next step
             with torch.random.fork_rng(devices=[]):
                 self._average = self._build(stored_width)
             self._average.load_state_dict(average)
