@@ -17,7 +17,7 @@ from aiml.types import Box, FloatArray, Trajectory
 if TYPE_CHECKING:
     import torch
 
-    from aiml.protocols import ExplorationContext
+    from aiml.protocols import ExplorationContext, InverseModel
 
 StateDict = dict[str, np.ndarray]
 
@@ -269,3 +269,27 @@ class HasTaskParameters(Protocol):
         ``p`` in every input, so ``eta ||u - p||^2``); at ``p = 0`` it must be 0, giving (5.81)'s ``eta ||u||^2``.
         """
         ...
+
+
+@runtime_checkable
+class HasControlInverse(Protocol):
+    """Optional inverse-model capability: a different inverse for control than for exploration.
+
+    The run itself (exploration, the reachable-set estimate ``X~_c`` the inverse is trained on, the
+    learner's bookkeeping) uses the plugin's own ``predict``; whatever reports what the run has learned,
+    i.e. evaluation (``aiml evaluate``, the learning curve during a run), the maps and coverage of
+    ``aiml report``/``aiml summarize`` and the experiments, uses ``control_inverse()``. Example: ``mlp`` with
+    ``average_use = "control"`` returns its parameter average (Polyak averaging): the run collects exactly
+    the data of an unaveraged run, and the reported inverse is the average.
+    """
+
+    def control_inverse(self) -> InverseModel:
+        """The inverse model to control with now: an object with the plugin's ``predict`` (and its other
+        capabilities), possibly the plugin itself."""
+        ...
+
+
+def control_inverse(inverse: InverseModel) -> InverseModel:
+    """The inverse a run reports and controls with: ``inverse.control_inverse()`` when it has one
+    (:class:`HasControlInverse`), else ``inverse`` itself."""
+    return inverse.control_inverse() if isinstance(inverse, HasControlInverse) else inverse

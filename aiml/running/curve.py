@@ -38,11 +38,14 @@ def evaluate_session(
     ``cocontraction``: the task parameter ``p`` of an inverse with one (thesis 5.6; default its low end, 0);
     the summary then records ``parameters``.
     """
+    from aiml.capabilities import control_inverse
+
     learner, plugins = session.learner, session.plugins
-    parameters = task_parameters(plugins.inverse, cocontraction)
+    inverse = control_inverse(plugins.inverse)
+    parameters = task_parameters(inverse, cocontraction)
     result = reach(
         plugins.plant,
-        plugins.inverse,
+        inverse,
         plugins.forward,
         targets,
         learner.bound,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import torch
 
 from aiml.running.assemble import resolve
 from aiml.running.curve import EvaluateEvery, read_curve
@@ -151,3 +152,26 @@ def test_summarize_refuses_runs_without_evaluations(tmp_path, fast_raw):
     assert proc.returncode == 2 and "aiml evaluate" in proc.stderr
     proc = run_cli_in_process("summarize", str(tmp_path / "none*.h5"))
     assert proc.returncode == 2 and "no run file matches" in proc.stderr
+
+
+def test_a_control_average_is_what_the_run_reports_and_leaves_its_data_alone(tmp_path, fast_raw):
+    """``inverse.average_use = "control"``: the run collects the unaveraged run's data row for row, and its
+    evaluations reach with the parameter average (aiml.capabilities.HasControlInverse)."""
+    _explore(fast_raw, tmp_path / "plain.h5", every=12)
+    fast_raw["inverse"] = {**fast_raw.get("inverse", {}), "average_steps": 40, "average_use": "control"}
+    _explore(fast_raw, tmp_path / "control.h5", every=12)
+    with RunFile.open(tmp_path / "plain.h5") as plain, RunFile.open(tmp_path / "control.h5") as control:
+        a, b = plain.samples(), control.samples()
+        for column in COLUMNS:
+            assert np.array_equal(a[column], b[column], equal_nan=True), column
+        unaveraged, averaged = plain.read_evaluation("grid137@12"), control.read_evaluation("grid137@12")
+    assert not np.array_equal(unaveraged["error"], averaged["error"])
+    session = reopen(tmp_path / "control.h5", writable=False)
+    try:
+        inverse = session.plugins.inverse
+        x = torch.as_tensor(session.plugins.problem.bounding_box.grid(5))
+        with torch.no_grad():
+            assert torch.equal(inverse.control_inverse().predict(x), inverse.predict_averaged(x))
+            assert not torch.equal(inverse.predict(x), inverse.predict_averaged(x))
+    finally:
+        session.close()

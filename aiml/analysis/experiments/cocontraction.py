@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from aiml.analysis.experiments import ExperimentResult
+from aiml.capabilities import control_inverse
 from aiml.errors import PlantError, UsageError
 from aiml.method.estimate import error_estimate
 from aiml.protocols import HasTaskParameters, MeasuresStiffness
@@ -64,7 +65,7 @@ def cocontraction(
     session = reopen(path, writable=False, at=at[-1] if at else None)
     try:
         plugins = session.plugins
-        inverse, plant = plugins.inverse, plugins.plant
+        inverse, plant = control_inverse(plugins.inverse), plugins.plant
         if not isinstance(inverse, HasTaskParameters):
             raise UsageError(
                 f"experiment cocontraction needs an inverse with a task parameter (e.g. mlp-cocontraction); "
@@ -85,9 +86,7 @@ def cocontraction(
         J, L, d, m = len(postures), len(p), plugins.problem.d, plugins.problem.m
         rows = np.concatenate([np.repeat(postures, L, axis=0), np.tile(p, J)[:, None]], axis=1)  # (x_j, p_i)
         log(f"cocontraction: {J} postures x {L} levels of p")
-        est = error_estimate(
-            rows, plugins.inverse, plugins.forward, session.learner.bound, session.resolved.config.run.device
-        )
+        est = error_estimate(rows, inverse, plugins.forward, session.learner.bound, session.resolved.config.run.device)
         outcomes = plugins.plant.apply_batch(est.u)
         reached = np.stack([np.asarray(o.x, dtype=np.float64) for o in outcomes])
         settled = np.array([bool(o.settled) for o in outcomes])

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from aiml.capabilities import control_inverse
 from aiml.errors import UsageError
 from aiml.method.estimate import error_estimate
 from aiml.protocols import KnowsTrueReachableSet
@@ -59,7 +60,11 @@ def state_maps(session: Any, k: int = 120) -> StateMaps:
     grid = box.grid(k)
     learner = session.learner
     est = error_estimate(
-        grid, session.plugins.inverse, session.plugins.forward, learner.bound, session.resolved.config.run.device
+        grid,
+        control_inverse(session.plugins.inverse),
+        session.plugins.forward,
+        learner.bound,
+        session.resolved.config.run.device,
     )
     plant = session.plugins.plant
     true_set = true_distance = None

@@ -59,6 +59,26 @@ def test_commands_stay_above_the_ground_level_and_inside_the_limits():
     assert np.all(u >= p - 1e-12) and np.all(u < 1)
 
 
+def test_the_parameter_average_takes_the_task_parameter_too():
+    """``average_steps`` on mlp-cocontraction: the average sees the ``(x, p)`` rows like the trained network,
+    and with ``average_use = "control"`` the control view keeps the task parameter (HasTaskParameters)."""
+    config = MLPCocontraction.Config(average_steps=5, average_use="control", lr=3e-2)
+    coco = MLPCocontraction(config, _ctx(2))
+    rows = torch.as_tensor(np.concatenate([PROBLEM.bounding_box.grid(6), np.full((36, 1), 0.1)], axis=1))
+
+    def loss(u: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        return ((u - 0.4) ** 2).sum()
+
+    for _ in range(3):
+        coco.train(loss, rows, 2)
+    view = coco.control_inverse()
+    assert isinstance(view, HasTaskParameters) and view.parameter_box == coco.parameter_box
+    with torch.no_grad():
+        averaged, trained = view.predict(rows), coco.predict(rows)
+    assert not torch.equal(averaged, trained)
+    assert torch.all(averaged >= 0.1 - 1e-12)  # still above the ground level p
+
+
 def _raw(explorer: str | None = None) -> dict:
     raw = copy.deepcopy(
         {**FAST, "plant": {"name": "planar-arm"}, "inverse": {"name": "mlp-cocontraction"}, "run": {"seed": 4}}

@@ -59,8 +59,8 @@ class MLPCocontraction(MLPInverse):
         """``g(p) = p`` in every input ``(N, m)`` (in U units: ``p`` times each input's range), 0 at ``p = 0``."""
         return parameters[:, :1] * self._ground_scale
 
-    def _logits(self, x: torch.Tensor) -> torch.Tensor:
-        return super()._logits(self._rows(x))
+    def _logits(self, x: torch.Tensor, net: torch.nn.Module | None = None) -> torch.Tensor:
+        return super()._logits(self._rows(x), net)
 
     def _command(self, logits: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """``u = g + (high - g) sigmoid(z)``, ``g = low + p * range``: (5.98) kept inside the limits."""

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from itertools import pairwise
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -95,6 +95,13 @@ class MLPInverse:
             description="the same average with a time constant that grows with the run: average_share x the "
             "training rounds so far (one per data point at batch 1) x epochs Adam steps, i.e. the average "
             "spans a fixed share of the data's history (-); 0 = off; not together with average_steps",
+        )
+        average_use: Literal["everywhere", "control"] = Field(
+            "everywhere",
+            description="where pi is the average (average_steps / average_share): 'everywhere' = exploration, "
+            "training set and control; 'control' = only what reports the run's result (evaluation, maps, "
+            "coverage, experiments: aiml.capabilities.HasControlInverse), so the run collects exactly the "
+            "data of an unaveraged run",
         )
         initial_output: Literal["u0", "centre"] = Field(
             "u0",
@@ -236,10 +243,24 @@ class MLPInverse:
         return self._low + self._span * torch.sigmoid(logits)
 
     def predict(self, x: torch.Tensor) -> torch.Tensor:
-        """``pi(x)``: ``(N, d)`` -> ``(N, m)``, strictly inside the limits (the averaged network, if any)."""
-        if self._average is not None:
-            return self._command(self._logits(x, self._average), x)
+        """``pi(x)``: ``(N, d)`` -> ``(N, m)``, strictly inside the limits (the averaged network, if any,
+        unless ``average_use = "control"``)."""
+        if self._average is not None and self.config.average_use == "everywhere":
+            return self.predict_averaged(x)
         return self._command(self._logits(x), x)
+
+    def predict_averaged(self, x: torch.Tensor) -> torch.Tensor:
+        """``pi(x)`` of the parameter average (the trained network while there is none)."""
+        if self._average is None:
+            return self._command(self._logits(x), x)
+        return self._command(self._logits(x, self._average), x)
+
+    def control_inverse(self) -> MLPInverse | AveragedInverse:
+        """The inverse to control with (:class:`aiml.capabilities.HasControlInverse`): the model itself, or with
+        ``average_use = "control"`` a view whose ``predict`` is the parameter average's."""
+        if self.config.average_use == "control" and self.config.averaging:
+            return AveragedInverse(self)
+        return self
 
     def _average_time_constant(self, epochs: int) -> float:
         """The average's time constant ``K`` in Adam steps: ``average_steps``, or ``average_share`` x rounds x
@@ -353,3 +374,18 @@ class MLPInverse:
                     "step": torch.tensor(float(np.asarray(state[f"adam.{i}.step"]))),
                     **moments,
                 }
+
+
+class AveragedInverse:
+    """An :class:`MLPInverse` seen through its parameter average: ``predict`` is the average's, every other
+    attribute (limits, task parameters, state) the model's own. What ``control_inverse()`` returns with
+    ``average_use = "control"``."""
+
+    def __init__(self, model: MLPInverse) -> None:
+        self.model = model
+
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model.predict_averaged(x)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.model, name)
