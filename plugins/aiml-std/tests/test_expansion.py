@@ -397,3 +397,45 @@ def test_without_adaptation_the_trust_region_in_u_stays_fixed():
     step = _first_command(explorer, _context(forward, inverse, U, X, np.random.default_rng(1)))
     _tell(explorer, forward, inverse, U, X, step.u, X[3])
     assert explorer.trust_limit == 0.4
+
+
+def test_a_face_step_puts_one_or_two_inputs_at_a_limit_far_from_every_tried_command():
+    """``face_share = 0.5``: every second expansion step is a face step, a command with one or two inputs of
+    a ``pi(x_i)`` at a limit, the candidate farthest from the data commands in kernel length-scales; the
+    others stay inside the trust region in U."""
+    forward, inverse, U, X = _models()
+    explorer = Expansion(Expansion.Config(face_share=0.5), PluginContext(rng=np.random.default_rng(0)))
+    rng = np.random.default_rng(1)
+    with torch.no_grad():
+        base = inverse.predict(torch.as_tensor(X)).numpy()
+    inside = explorer._command_distance(_context(forward, inverse, U, X, rng), base, U)
+    for step in range(4):
+        ctx = _context(forward, inverse, U, X, rng)
+        proposed = _first_command(explorer, ctx)
+        if step % 2 == 0:  # the accumulator reaches 1 at every second step
+            with torch.no_grad():
+                _, s = forward.predict_with_error_scale(torch.as_tensor(proposed.u))
+            assert float(s.max()) <= explorer.config.uncertainty_limit
+        else:
+            at_limit = (proposed.u == 0.0) | (proposed.u == 1.0)
+            assert 1 <= int(at_limit.sum()) <= 2
+            assert np.any(np.all(np.isclose(base[:, ~at_limit], proposed.u[~at_limit]), axis=1))  # one pi(x_i)
+            assert explorer._command_distance(ctx, proposed.u[None], U)[0] > np.max(inside)  # far from the data
+        explorer._pending_n, explorer._pending_u, explorer._pending_gain = [], [], []
+    state = explorer.state_dict()
+    assert float(state["face_accumulator"]) == 0.0
+    resumed = Expansion(Expansion.Config(face_share=0.5), PluginContext(rng=np.random.default_rng(0)))
+    resumed.load_state_dict({**state, "face_accumulator": np.asarray(0.5)})
+    assert resumed._face_accumulator == 0.5
+
+
+def test_without_face_share_no_step_is_a_face_step():
+    forward, inverse, U, X = _models()
+    explorer = Expansion(Expansion.Config(), PluginContext(rng=np.random.default_rng(0)))
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        proposed = _first_command(explorer, _context(forward, inverse, U, X, rng))
+        with torch.no_grad():
+            _, s = forward.predict_with_error_scale(torch.as_tensor(proposed.u))
+        assert float(s.max()) <= explorer.config.uncertainty_limit
+        explorer._pending_n, explorer._pending_u, explorer._pending_gain = [], [], []

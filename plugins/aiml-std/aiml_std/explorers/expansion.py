@@ -163,6 +163,14 @@ class Expansion:
             "(the steps that set `share`): none while expansion still finds new configurations, the full share "
             "once it only lands among known ones (the inverse, not the data, then limits X_c)",
         )
+        face_share: float = Field(
+            0.0,
+            ge=0.0,
+            le=1.0,
+            description="share of the expansion steps that are face steps (-; 0 = off): a command with one or two "
+            "inputs of pi(x_i) set to a limit, the one farthest (in the forward model's kernel coordinates) from "
+            "every tried command; no trust region: it measures a face of U the data have not reached",
+        )
         step_range: tuple[float, float] = Field(
             (0.01, 0.5),
             description="range of the random steps from tried commands, as fractions of each input's width (-)",
@@ -183,6 +191,7 @@ class Expansion:
         self._consolidate_accumulator = 0.0
         self._pending_gain: list[float] = []  # the predicted gain (m) of each pending expansion step
         self._trust_limit = config.uncertainty_limit  # the trust region in U now (``adapt_trust_region``)
+        self._face_accumulator = 0.0  # face steps due among the expansion steps (``face_share``)
 
     # ------------------------------------------------------------------ schedule
     def share(self) -> float:
@@ -290,7 +299,7 @@ class Expansion:
         self._record_pending(ctx)
         self._accumulator += self.share()
         if self._accumulator >= 1.0 and len(ctx.data_x) > 0:
-            step = self._expansion_step(ctx, gain=self.config.gain)
+            step = self._face_or_expansion_step(ctx)
             if step is not None:
                 proposal = step[0]
                 self._accumulator -= 1.0
@@ -351,6 +360,63 @@ class Expansion:
         direction = rng.normal(size=(k, m))
         direction /= np.linalg.norm(direction, axis=1, keepdims=True)
         return np.clip(start + size * direction * width * np.sqrt(m), low, high), origin
+
+    def _face_or_expansion_step(self, ctx: ExplorationContext) -> tuple[CommandProposal, float, float] | None:
+        """The due expansion step: a face step when ``face_share``'s accumulator says so, else the usual one."""
+        self._face_accumulator += self.config.face_share
+        if self._face_accumulator >= 1.0 and not ctx.n_parameters:
+            self._face_accumulator -= 1.0
+            return self._face_step(ctx)
+        return self._expansion_step(ctx, gain=self.config.gain)
+
+    @torch.no_grad()
+    def _face_step(self, ctx: ExplorationContext) -> tuple[CommandProposal, float, float]:
+        """A command on a face of ``U`` far from every tried command (``face_share``): its value and predicted
+        gain are NaN (no prediction is trusted there, so the trust region does not adapt to it).
+
+        Why (measured on sim-arm, docs/learned-settings.md): the parts of X a run misses at 600 points (the
+        tip of the lower tail, the top edge) are reached by commands with one or two inputs at a limit, 1.6-9
+        length-scales from every tried command, where ``s(u) ~ 0.9-1``: outside any trust region, and the
+        steps inside it approach such a face only by a chain of successes. Monotone actuators (a muscle, a
+        pneumatic chamber) put the extremes of X at the faces of U; choosing the candidate farthest from the
+        data in U (the fill distance of the commands) spreads the face steps over the faces.
+        """
+        base = ctx.inverse.predict(as_tensor(ctx.data_x, ctx.device)).cpu().numpy()
+        low, high = ctx.limits.low_array, ctx.limits.high_array
+        rng, k, m = ctx.rng, self.config.candidates, base.shape[1]
+        cand = base[rng.integers(0, len(base), k)].copy()
+        rows = np.arange(k)
+        for snap in range(2):  # one input at a limit, and in half the candidates a second one
+            inputs, upper = rng.integers(0, m, k), rng.integers(0, 2, k).astype(bool)
+            chosen = rows if snap == 0 else rows[rng.integers(0, 2, k).astype(bool)]
+            cand[chosen, inputs[chosen]] = np.where(upper[chosen], high[inputs[chosen]], low[inputs[chosen]])
+        tried = np.asarray(ctx.data_u, dtype=np.float64).reshape(-1, m)
+        if ctx.unsettled_u is not None and len(ctx.unsettled_u):
+            tried = np.concatenate([tried, np.asarray(ctx.unsettled_u, dtype=np.float64).reshape(-1, m)])
+        distance = self._command_distance(ctx, cand, tried)
+        best = int(np.argmax(distance))
+        phi = ctx.forward.predict(as_tensor(cand[best][None], ctx.device)).cpu().numpy()[0]
+        return CommandProposal(u=cand[best].copy(), predicted_x=phi), float("nan"), float("nan")
+
+    @staticmethod
+    def _command_distance(ctx: ExplorationContext, cand: np.ndarray, tried: np.ndarray) -> np.ndarray:
+        """Distance of each candidate from the nearest of ``tried`` commands, in kernel length-scales.
+
+        Taken in the forward model's kernel coordinates (squared distances averaged over the outputs); a
+        forward model without them is measured in inputs scaled so that one unit is a fifth of each input's
+        width.
+        """
+        if isinstance(ctx.forward, HasKernelCoordinates):
+            z_cand = np.asarray(ctx.forward.kernel_coordinates(cand))  # (d, K, m)
+            z_tried = np.asarray(ctx.forward.kernel_coordinates(tried))  # (d, F, m)
+        else:
+            scale = 0.2 * (ctx.limits.high_array - ctx.limits.low_array)
+            z_cand, z_tried = (cand / scale)[None], (tried / scale)[None]
+        sq = np.zeros((z_cand.shape[1], z_tried.shape[1]))
+        for zc, zt in zip(z_cand, z_tried, strict=True):  # over outputs (d is small)
+            sq += np.sum(zc**2, 1)[:, None] + np.sum(zt**2, 1)[None, :] - 2.0 * zc @ zt.T
+        nearest: np.ndarray = np.sqrt(np.maximum(sq.min(axis=1) / len(z_cand), 0.0))
+        return nearest
 
     @torch.no_grad()
     def _expansion_step(
@@ -422,17 +488,8 @@ class Expansion:
         radius = self.config.unsettled_radius
         if failed is None or len(failed) == 0 or radius <= 0:
             return np.ones(len(cand), dtype=bool)
-        if isinstance(ctx.forward, HasKernelCoordinates):
-            z_cand = np.asarray(ctx.forward.kernel_coordinates(cand))  # (d, K, m)
-            z_fail = np.asarray(ctx.forward.kernel_coordinates(failed))  # (d, F, m)
-        else:
-            scale = 0.2 * (ctx.limits.high_array - ctx.limits.low_array)
-            z_cand, z_fail = (cand / scale)[None], (np.asarray(failed) / scale)[None]
-        sq = np.zeros((z_cand.shape[1], z_fail.shape[1]))
-        for zc, zf in zip(z_cand, z_fail, strict=True):  # over outputs (d is small)
-            sq += np.sum(zc**2, 1)[:, None] + np.sum(zf**2, 1)[None, :] - 2.0 * zc @ zf.T
-        nearest = np.sqrt(np.maximum(sq.min(axis=1) / len(z_cand), 0.0))
-        return nearest >= radius
+        mask: np.ndarray = self._command_distance(ctx, cand, np.asarray(failed)) >= radius
+        return mask
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> StateDict:
@@ -447,6 +504,7 @@ class Expansion:
             "consolidate_accumulator": np.asarray(self._consolidate_accumulator),
             "pending_gain": np.asarray(self._pending_gain, dtype=np.float64),
             "trust_limit": np.asarray(self._trust_limit),
+            "face_accumulator": np.asarray(self._face_accumulator),
         }
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
@@ -469,6 +527,7 @@ class Expansion:
             gains = np.asarray(state.get("pending_gain", np.full(len(self._pending_n), np.nan)), dtype=np.float64)
             self._pending_gain = [float(v) for v in gains.reshape(-1)]
             self._trust_limit = float(np.asarray(state.get("trust_limit", self.config.uncertainty_limit)))
+            self._face_accumulator = float(np.asarray(state.get("face_accumulator", 0.0)))
         else:  # a checkpoint of an older version: one pending step, scored by its data index
             pending = int(np.asarray(state["pending"]))
             self._pending_n = [pending] if pending >= 0 else []
