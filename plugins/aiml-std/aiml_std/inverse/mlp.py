@@ -20,7 +20,11 @@ a gradient). Why (docs/results.md, 2026-12-21): inside X_c on sim-arm the 64-uni
 With ``average_steps`` (off by default) ``pi`` is an average of the network's parameters over the recent
 Adam steps (Polyak averaging) while Adam trains the raw ones: with a constant learning rate the raw
 network's fit fluctuates from one point to the next, and a run's result would depend on where it stops.
-The average restarts from the network when it is widened.
+The average restarts from the network when it is widened. ``average_share`` sets the time constant as a
+share of the run's history instead (``K`` = share x rounds x epochs), so it grows with the data. With
+``average_use = "control"`` the run itself (exploration, the training set ``X~_c``) uses the trained
+network and only what reports the result uses the average (:class:`aiml.capabilities.HasControlInverse`):
+the run's data are then exactly those of an unaveraged run.
 """
 
 from __future__ import annotations
