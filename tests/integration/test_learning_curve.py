@@ -157,8 +157,9 @@ def test_summarize_refuses_runs_without_evaluations(tmp_path, fast_raw):
 def test_a_control_average_is_what_the_run_reports_and_leaves_its_data_alone(tmp_path, fast_raw):
     """``inverse.average_use = "control"``: the run collects the unaveraged run's data row for row, and its
     evaluations reach with the parameter average (aiml.capabilities.HasControlInverse)."""
+    fast_raw["inverse"] = {"average_share": 0.0}  # no average at all
     _explore(fast_raw, tmp_path / "plain.h5", every=12)
-    fast_raw["inverse"] = {**fast_raw.get("inverse", {}), "average_steps": 40, "average_use": "control"}
+    fast_raw["inverse"] = {"average_steps": 40, "average_use": "control"}
     _explore(fast_raw, tmp_path / "control.h5", every=12)
     with RunFile.open(tmp_path / "plain.h5") as plain, RunFile.open(tmp_path / "control.h5") as control:
         a, b = plain.samples(), control.samples()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from aiml.protocols import PluginContext, Problem
@@ -124,7 +123,15 @@ def test_a_widened_state_loads_into_a_fresh_inverse_and_continues_identically():
 
 
 def _averaged(average_steps: int, widen_to: int | None = None) -> MLPInverse:
-    config = MLPInverse.Config(width=8, widen_to=widen_to, widen_after=2, lr=3e-2, average_steps=average_steps)
+    config = MLPInverse.Config(
+        width=8,
+        widen_to=widen_to,
+        widen_after=2,
+        lr=3e-2,
+        average_steps=average_steps,
+        average_share=0.0,  # average_steps = 0: no average at all
+        average_use="everywhere",  # pi itself is the average (the default keeps it for control)
+    )
     return MLPInverse(config, PluginContext(rng=np.random.default_rng(0), torch_seed=5, problem=PROBLEM))
 
 
@@ -153,7 +160,7 @@ def test_average_share_spans_a_fixed_share_of_the_rounds_so_far():
     """With ``average_share = a`` the time constant in round r (from 0) is ``a (r + 1) epochs`` steps: it
     grows with the run, so early rounds follow the trained network closely and late ones average longer."""
     x = torch.as_tensor(PROBLEM.bounding_box.grid(8))
-    config = MLPInverse.Config(width=8, widen_to=None, lr=3e-2, average_share=0.5)
+    config = MLPInverse.Config(width=8, widen_to=None, lr=3e-2, average_share=0.5, average_use="everywhere")
     shared = MLPInverse(config, PluginContext(rng=np.random.default_rng(0), torch_seed=5, problem=PROBLEM))
     plain = _averaged(0)
     expected: torch.Tensor | None = None
@@ -169,8 +176,11 @@ def test_average_share_spans_a_fixed_share_of_the_rounds_so_far():
     assert shared._average is not None and expected is not None
     mean = torch.nn.utils.parameters_to_vector(shared._average.parameters()).detach()
     assert torch.allclose(mean, expected, rtol=0, atol=1e-12)
-    with pytest.raises(ValueError, match="not both"):
-        MLPInverse.Config(average_steps=10, average_share=0.1)
+    steps = MLPInverse(
+        MLPInverse.Config(width=8, widen_to=None, average_steps=10, average_share=0.5),
+        PluginContext(rng=np.random.default_rng(0), torch_seed=5, problem=PROBLEM),
+    )
+    assert steps._average_time_constant(2) == 10.0  # average_steps, when set, overrides the share
 
 
 def test_the_average_survives_a_checkpoint_and_restarts_at_the_widening():

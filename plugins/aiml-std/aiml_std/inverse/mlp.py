@@ -86,26 +86,28 @@ class MLPInverse:
             ge=0,
             le=1_000_000,
             description="time constant (Adam steps) of an exponential moving average of the network's "
-            "parameters; pi (predict: exploration, evaluation, control) uses the average, training the raw "
-            "parameters (Polyak averaging); 0 = off. Why: with a constant learning rate the raw network's miss "
-            "in its own forward model moves by up to 2-3x between checkpoints 50 points apart; set from the "
-            "first row it made sim-arm runs worse (the average lags while the data grow fast), so it is for a "
-            "run's late phase, e.g. a branch (docs/learned-settings.md 6)",
+            "parameters (Polyak averaging; Adam trains the raw ones), used where average_use says; 0 = the "
+            "time constant comes from average_share instead; > 0 overrides average_share. Why: with a "
+            "constant learning rate the raw network's miss in its own forward model moves by up to 2-3x "
+            "between checkpoints 50 points apart (docs/learned-settings.md 6)",
         )
         average_share: float = Field(
-            0.0,
+            0.02,
             ge=0.0,
             le=1.0,
-            description="the same average with a time constant that grows with the run: average_share x the "
-            "training rounds so far (one per data point at batch 1) x epochs Adam steps, i.e. the average "
-            "spans a fixed share of the data's history (-); 0 = off; not together with average_steps",
+            description="the average's time constant as a share of the run's history: average_share x the "
+            "training rounds so far (one per data point at batch 1) x epochs Adam steps (-; 0 and "
+            "average_steps = 0: no average). Default since 2026-12-21 with average_use = 'control'",
+            json_schema_extra=older_runs(0.0),
         )
         average_use: Literal["everywhere", "control"] = Field(
-            "everywhere",
+            "control",
             description="where pi is the average (average_steps / average_share): 'everywhere' = exploration, "
             "training set and control; 'control' = only what reports the run's result (evaluation, maps, "
             "coverage, experiments: aiml.capabilities.HasControlInverse), so the run collects exactly the "
-            "data of an unaveraged run",
+            "data of an unaveraged run. Default 'control' since 2026-12-21: from the first row 'everywhere' "
+            "made sim-arm's exploration worse (docs/learned-settings.md 6)",
+            json_schema_extra=older_runs("everywhere"),
         )
         initial_output: Literal["u0", "centre"] = Field(
             "u0",
@@ -119,13 +121,6 @@ class MLPInverse:
             """``widen_to = width`` (how a TOML file, which has no null, says "no widening") is stored as None."""
             if self.widen_to == self.width:
                 self.widen_to = None
-            return self
-
-        @model_validator(mode="after")
-        def _one_average(self) -> MLPInverse.Config:
-            """``average_steps`` and ``average_share`` are two ways to set one time constant."""
-            if self.average_steps > 0 and self.average_share > 0.0:
-                raise ValueError("set average_steps or average_share, not both")
             return self
 
         @property
@@ -267,11 +262,13 @@ class MLPInverse:
         return self
 
     def _average_time_constant(self, epochs: int) -> float:
-        """The average's time constant ``K`` in Adam steps: ``average_steps``, or ``average_share`` x rounds x
-        ``epochs`` (at least one step); 0 when pi is not averaged."""
+        """The average's time constant ``K`` in Adam steps: ``average_steps`` if set, else ``average_share`` x
+        rounds x ``epochs`` (at least one step); 0 when pi is not averaged."""
+        if self.config.average_steps > 0:
+            return float(self.config.average_steps)
         if self.config.average_share > 0.0:
             return max(1.0, self.config.average_share * ((self._rounds or 0) + 1) * epochs)
-        return float(self.config.average_steps)
+        return 0.0
 
     def _update_average(self, steps: float) -> None:
         """One step of the parameter average: ``a <- a + w (theta - a)``, ``w = max(1 / K, 1 / k)``.
