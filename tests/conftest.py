@@ -37,6 +37,18 @@ def fast_raw():
     return copy.deepcopy({**FAST, "plant": {"name": "planar-arm"}, "run": {"budget": 12, "seed": 3}})
 
 
+def load_bench_script(name: str):
+    """``bench/NAME.py`` imported as a module (the bench scripts are not a package), for unit tests of its functions."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "bench" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
     """Run the aiml CLI in a subprocess (the way a user does)."""
     env = {**os.environ, "COLUMNS": "200"}

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from aiml.analysis.evaluate import load_targets, reach, summarise, task_parameters
+from aiml.capabilities import control_inverse
 from aiml.running.loop import PointReport
 
 #: The per-point statistics of a learning curve, in the order ``read_curve`` returns them.
@@ -38,8 +39,6 @@ def evaluate_session(
     ``cocontraction``: the task parameter ``p`` of an inverse with one (thesis 5.6; default its low end, 0);
     the summary then records ``parameters``.
     """
-    from aiml.capabilities import control_inverse
-
     learner, plugins = session.learner, session.plugins
     inverse = control_inverse(plugins.inverse)
     parameters = task_parameters(inverse, cocontraction)

@@ -2,20 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
-SCRIPT = Path(__file__).parents[2] / "bench" / "expansion_gains.py"
+from tests.conftest import load_bench_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("expansion_gains", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench_script("expansion_gains")
 
 
 def test_made_and_predicted_gains_of_the_expansion_rows_only():

@@ -2,25 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
 from aiml.running.assemble import resolve
 from aiml.running.curve import EvaluateEvery
 from aiml.running.session import create, explore
 from aiml.store.runfile import RunFile
-
-SCRIPT = Path(__file__).parents[2] / "bench" / "missing_targets.py"
+from tests.conftest import load_bench_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("missing_targets", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench_script("missing_targets")
 
 
 def test_faces_marks_the_inputs_at_a_limit():

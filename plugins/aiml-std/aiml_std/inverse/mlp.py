@@ -17,14 +17,14 @@ copies of existing units would stay identical under Adam, whose step is invarian
 a gradient). Why (docs/results.md, 2026-12-21): inside X_c on sim-arm the 64-unit network misses by
 2.5-3.6 mm in the forward model itself, where (5.81) allows a few hundredths of a millimetre.
 
-With ``average_steps`` (off by default) ``pi`` is an average of the network's parameters over the recent
-Adam steps (Polyak averaging) while Adam trains the raw ones: with a constant learning rate the raw
-network's fit fluctuates from one point to the next, and a run's result would depend on where it stops.
-The average restarts from the network when it is widened. ``average_share`` sets the time constant as a
-share of the run's history instead (``K`` = share x rounds x epochs), so it grows with the data. With
-``average_use = "control"`` the run itself (exploration, the training set ``X~_c``) uses the trained
-network and only what reports the result uses the average (:class:`aiml.capabilities.HasControlInverse`):
-the run's data are then exactly those of an unaveraged run.
+The model also keeps an average of the network's parameters over the recent Adam steps (Polyak
+averaging) while Adam trains the raw ones: with a constant learning rate the raw network's fit fluctuates
+from one point to the next, and a run's result would depend on where it stops. The time constant is
+``average_share`` x rounds x epochs steps (default 2 % of the run's history; ``average_steps`` fixes it),
+and the average restarts from the network when it is widened. With ``average_use = "control"`` (the
+default) the run itself (exploration, the training set ``X~_c``) uses the trained network and only what
+reports the result uses the average (:class:`aiml.capabilities.HasControlInverse`), so the run's data are
+exactly those of an unaveraged run; ``"everywhere"`` makes ``pi`` the average throughout.
 """
 
 from __future__ import annotations
