@@ -31,7 +31,7 @@ from aiml.method.estimate import (
     error_estimate,
     reachable_mask,
 )
-from aiml.method.objective import InverseObjective, training_points
+from aiml.method.objective import InverseObjective, direct_term, training_points
 from aiml.method.target_space import ScaledParameterInverse, TargetSpace, parameter_scale, target_box
 from aiml.protocols import (
     CalibratesBound,
@@ -138,6 +138,7 @@ class ActiveLearner:
         self.n_rows = 0  # rows told so far (including unsettled ones kept out of the data)
         self.unsettled_u: list[np.ndarray] = []  # commands whose outcome did not settle
         self.last_reachable = np.zeros(len(self.integral_grid), dtype=bool)
+        self.last_direct_rows = 0  # data rows under the direct-inverse term in the last training round
 
     def _grid_counts(self, per_x: int) -> int | tuple[int, ...]:
         """Points per dimension of a grid over the target space: ``per_x`` for x, ``parameter_levels`` for p."""
@@ -448,8 +449,29 @@ class ActiveLearner:
             points = self.parameter_training_points(self.training_mask(reachable))
         inverse = self.plugins.inverse
         ground = inverse.ground_command if self.k and isinstance(inverse, HasTaskParameters) else None
+        data_rows = self.data_rows()
+        direct = direct_term(
+            self.plugins.forward,
+            inverse,
+            data_rows,
+            np.asarray(self.data_u).reshape(-1, self.m),
+            len(points) - len(data_rows),  # the data rows come last (training_points, parameter_training_points)
+            len(points),
+            self.method.c,
+            self.method.direct_weight,
+            self.d,
+            self.device,
+        )
+        self.last_direct_rows = 0 if direct is None else len(direct.rows)
         objective = InverseObjective(
-            self.plugins.forward, self.bound, self.method.eta, self.d, self.method.use_bound, self.device, ground
+            self.plugins.forward,
+            self.bound,
+            self.method.eta,
+            self.d,
+            self.method.use_bound,
+            self.device,
+            ground,
+            direct,
         )
         return float(inverse.train(objective, as_tensor(points, self.device), self.method.epochs))
 

@@ -191,6 +191,15 @@ class MethodConfig(StrictModel):
         "EstimatesReachableSet, e.g. gp-classifier's X_g); X~_c is still computed and recorded",
     )
     skip_unsettled: bool = Field(True, description="keep unsettled outcomes out of the forward model's data")
+    direct_weight: FiniteFloat = Field(
+        0.0,
+        ge=0,
+        description="w (-): weight of a direct-inverse term added to (5.81) (not in the thesis; 0 = off): on each "
+        "data row whose own command reaches it in the forward model, ||phi(u_i) - x_i|| < c, while the inverse "
+        "misses it, r_i = ||phi(pi(x_i)) - x_i|| >= c, add w r_i^2 ||pi(x_i) - u_i||^2 / ||pi_0(x_i) - u_i||^2 "
+        "(r_i, pi_0: at the round's start; w times the row's reach term there): pulls pi out of a local minimum "
+        "of the distal-teacher objective towards a command known to work; rows are chosen afresh each round",
+    )
 
 
 class RunConfig(StrictModel):
