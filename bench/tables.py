@@ -120,9 +120,11 @@ def main() -> None:
     if not data:
         raise SystemExit(f"no finished evaluations in {', '.join(map(str, args.sources))}")
     at = args.at or max(n for seeds in data.values() for curve in seeds.values() for n in curve)
-    rows, means = [], {}
-    print(f"| variant | thesis table | mean error at n = {at} (mm) | seeds | bound holds | thesis (1200 points, mm) |")
-    print("|---|---|---|---|---|---|")
+    rows, means, lines = [], {}, []
+    lines.append(
+        f"| variant | thesis table | mean error at n = {at} (mm) | seeds | bound holds | thesis (1200 points, mm) |"
+    )
+    lines.append("|---|---|---|---|---|---|")
     for variant, (table_name, thesis) in THESIS.items():
         seeds = {s: c[at] for s, c in data.get(variant, {}).items() if at in c}
         if seeds:
@@ -133,21 +135,22 @@ def main() -> None:
             bound = f"{held.min():.0f}-{held.max():.0f} %"
         else:
             cell, bound = "—", "—"
-        print(f"| {variant} | {table_name} | {cell} | {len(seeds)} | {bound} | {thesis} |")
+        lines.append(f"| {variant} | {table_name} | {cell} | {len(seeds)} | {bound} | {thesis} |")
         rows.append({"variant": variant, "table": table_name, "thesis": thesis, "per_seed": seeds})
-    print("\nOrderings of the thesis (mean over seeds):")
+    lines.append("\nOrderings of the thesis (mean over seeds):")
     orderings = []
     for better, worse in ORDERINGS:
         if better in means and worse in means:
             holds = means[better] < means[worse]
             orderings.append({"better": better, "worse": worse, "holds": holds})
             mark = "holds" if holds else "does NOT hold"
-            print(f"- {better} < {worse}: {means[better]:.2f} vs {means[worse]:.2f} mm, {mark}")
-    if args.out:
+            lines.append(f"- {better} < {worse}: {means[better]:.2f} vs {means[worse]:.2f} mm, {mark}")
+    if args.out:  # written before anything is printed: a closed pipe (``| head``) must not lose it
         args.out.parent.mkdir(parents=True, exist_ok=True)
         payload = {"sweep": ", ".join(map(str, args.sources)), "at": at, "rows": rows, "orderings": orderings}
         args.out.write_text(json.dumps(payload, indent=1, default=str) + "\n")
-        print(f"wrote {args.out}")
+        lines.append(f"wrote {args.out}")
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

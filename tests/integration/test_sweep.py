@@ -115,7 +115,12 @@ def test_local_executor_runs_every_point_with_one_progress_line_each(local_sweep
             assert run.n_rows == BUDGET and run.status == "complete"
             assert run.config["run"]["torch_threads"] == 1
             assert run.evaluations() == ["grid137@12", "grid137@6"]
-    assert "total" in proc.stderr and "sweep tiny: 4 runs (4 finished)" in proc.stderr
+    assert "sweep tiny: 4 runs (4 finished)" in proc.stderr
+    # not a terminal: no bars cut to an unknown width, but whole lines for each start and the total
+    assert "━" not in proc.stderr and "…" not in proc.stderr
+    for name in NAMES:
+        assert f"{name}: starting at 0/{BUDGET} points" in proc.stderr
+    assert f"total: {4 * BUDGET}/{4 * BUDGET} points, 4/4 runs ended" in proc.stderr
     assert (out / "spec.toml").read_text() == spec.read_text()
     index = json.loads((out / "index.json").read_text())
     assert [r["name"] for r in index["runs"]] == NAMES

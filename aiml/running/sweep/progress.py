@@ -2,7 +2,9 @@
 
 It is fed from the client's thread only, with the events the workers send (see
 :mod:`aiml.running.sweep.task`) and the outcomes of finished runs, whatever the executor.
-A line is also printed when a run ends, so a log without a terminal shows every run's end.
+A line is also printed when a run ends, so a log without a terminal shows every run's end. Without a
+terminal (a log file, a pipe) the bars are not drawn at all, since a console of unknown width cuts them
+("60… 0:…"): a line when a run starts, one when it ends and the total at the end say the same in full.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class SweepProgress:
 
         self.console = console
         self.quiet = quiet
+        self.live = not quiet and bool(getattr(console, "is_terminal", False))  # draw the bars
         self.progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -50,12 +53,13 @@ class SweepProgress:
             TimeElapsedColumn(),
             TextColumn("{task.fields[state]}"),
             console=console,
-            disable=quiet,
+            disable=not self.live,
             transient=False,
         )
         self.budgets = {t.name: t.budget for t in tasks}
         self.done: dict[str, int] = {t.name: min(start.get(t.name, 0), t.budget) for t in tasks}
         self.ended: set[str] = set()
+        self.started: set[str] = set()
         self.ids = {
             t.name: self.progress.add_task(t.name, total=t.budget, completed=self.done[t.name], state="queued")
             for t in tasks
@@ -73,6 +77,9 @@ class SweepProgress:
 
     def __exit__(self, *exc: object) -> None:
         self.progress.stop()
+        if not self.live and not self.quiet:
+            done, total = sum(self.done.values()), sum(self.budgets.values())
+            self.console.print(f"total: {done}/{total} points, {self._total_state()}", highlight=False, soft_wrap=True)
 
     def _set(self, name: str, n: int, state: str) -> None:
         self.done[name] = min(n, self.budgets[name])
@@ -85,7 +92,11 @@ class SweepProgress:
         if name not in self.ids or name in self.ended:
             return
         n = int(event.get("n", 0)) or self.done[name]
-        self._set(name, n, str(event.get("state", "")))
+        state = str(event.get("state", ""))
+        if not self.live and not self.quiet and name not in self.started and state in ("starting", "resuming"):
+            self.console.print(f"{name}: {state} at {n}/{self.budgets[name]} points", highlight=False, soft_wrap=True)
+        self.started.add(name)
+        self._set(name, n, state)
 
     def on_outcome(self, outcome: RunOutcome) -> None:
         """A run ended: its line shows the final state, and one line is printed above the display."""
