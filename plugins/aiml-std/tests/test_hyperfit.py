@@ -193,3 +193,61 @@ def test_noise_aware_bound_holds_on_a_noisy_plant():
     pred, s = (a.numpy() for a in model.predict_with_error_scale(torch.as_tensor(U[400:])))
     err = np.linalg.norm(pred - truth[400:], axis=1)
     assert np.mean(err <= np.sqrt(((beta * s) ** 2).sum(1))) >= 0.95
+
+
+def test_linear_tails_are_the_warp_inside_the_data_and_its_chord_slope_outside():
+    from aiml_std.forward.hyperfit import warp, warp_with_linear_tails
+
+    def tensor(values: list[float]) -> torch.Tensor:
+        return torch.tensor(values, dtype=torch.float64)
+
+    log_a, log_b = torch.log(tensor([2.5, 0.4])), torch.log(tensor([0.6, 3.0]))
+    low, high = tensor([0.1, 0.2]), tensor([0.4, 0.2])  # input 2: data without spread
+    t = torch.linspace(0.0, 1.0, 201, dtype=torch.float64)[:, None].expand(-1, 2)
+    got = warp_with_linear_tails(t, log_a, log_b, low, high)
+    curved = warp(t, log_a, log_b)
+    inside = (t[:, 0] >= 0.1) & (t[:, 0] <= 0.4)
+    assert torch.allclose(got[inside, 0], curved[inside, 0], rtol=0, atol=1e-15)
+    slope = (warp(high, log_a, log_b)[0] - warp(low, log_a, log_b)[0]) / 0.3
+    above, below = t[:, 0] > 0.4, t[:, 0] < 0.1
+    w_high, w_low = warp(high, log_a, log_b)[0], warp(low, log_a, log_b)[0]
+    assert torch.allclose(got[above, 0], w_high + slope * (t[above, 0] - 0.4), rtol=0, atol=1e-15)
+    assert torch.allclose(got[below, 0], w_low + slope * (t[below, 0] - 0.1), rtol=0, atol=1e-15)
+    assert not torch.allclose(got[above, 0], curved[above, 0])  # a = 2.5 keeps steepening: the tail differs
+    assert torch.all(torch.diff(got, dim=0) > 0)  # monotone in both inputs
+    w_at = warp(high, log_a, log_b)[1]
+    assert torch.allclose(got[:, 1], w_at + (t[:, 1] - 0.2), rtol=0, atol=1e-15)  # no spread: slope 1
+
+
+def test_linear_extrapolation_changes_the_kernel_only_beyond_the_data():
+    """``warp_extrapolation = "linear"``: the same fits (the fit sees only the data), the same kernel inside the
+    data's range, the chord slope beyond it, and a state round trip that re-derives the range bit for bit."""
+    rng = np.random.default_rng(4)
+    f = rkhs_function(rng, np.array([0.1, 0.3, 0.5]), d=2)
+    U = rng.random((60, 3))
+    U[:, 0] *= 0.3  # input 1 is explored only in [0, 0.3]
+    X = f(U)
+    curved, linear = (make(3, 2, refit_at=[40], warp_extrapolation=kind) for kind in ("curved", "linear"))
+    for model in (curved, linear):
+        for u, x in zip(U, X, strict=True):
+            model.add(u, x)
+    assert np.array_equal(curved.fit_history, linear.fit_history)
+    fit = linear.fitted
+    assert fit is not None and fit.warp_a is not None and fit.warp_b is not None
+    low, high = U[:40, 0].min(), U[:40, 0].max()  # the data at the refit
+    probe = np.tile(np.median(U, axis=0), (3, 1))
+    probe[:, 0] = [0.5 * (low + high), high, 0.9]
+    zc, zl = curved.kernel_coordinates(probe)[0], linear.kernel_coordinates(probe)[0]
+    np.testing.assert_allclose(zl[:2], zc[:2], rtol=0, atol=1e-12)
+
+    def w(t: float) -> float:
+        return 1.0 - (1.0 - t ** fit.warp_a[0]) ** fit.warp_b[0]
+
+    slope = (w(high) - w(low)) / (high - low)
+    assert zl[2, 0] - zl[1, 0] == pytest.approx(slope * (0.9 - high) / fit.length_scale[0], rel=1e-9)
+    assert abs((zc[2, 0] - zc[1, 0]) - (zl[2, 0] - zl[1, 0])) > 1e-3
+    copy = make(3, 2, refit_at=[40], warp_extrapolation="linear")
+    copy.load_state_dict(linear.state_dict())
+    q = torch.as_tensor(rng.random((100, 3)))
+    for a, b in zip(linear.predict_with_error_scale(q), copy.predict_with_error_scale(q), strict=True):
+        assert torch.equal(a, b)

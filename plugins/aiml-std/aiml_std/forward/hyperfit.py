@@ -39,6 +39,7 @@ __all__ = [
     "fit_to_row",
     "history_width",
     "profiled_log_likelihood",
+    "warp_with_linear_tails",
 ]
 
 _DTYPE = torch.float64
@@ -129,6 +130,25 @@ def warp(u: torch.Tensor, log_a: torch.Tensor, log_b: torch.Tensor) -> torch.Ten
     """
     uc = u.clamp(WARP_EPS, 1.0 - WARP_EPS)
     return 1.0 - (1.0 - uc ** torch.exp(log_a)) ** torch.exp(log_b)
+
+
+def warp_with_linear_tails(
+    u: torch.Tensor, log_a: torch.Tensor, log_b: torch.Tensor, low: torch.Tensor, high: torch.Tensor
+) -> torch.Tensor:
+    """:func:`warp` inside ``[low, high]`` per input (the range of the data it was fitted on), continued
+    outside with the chord slope ``(w(high) - w(low)) / (high - low)``.
+
+    A warping fitted to commands that all lie below 0.2 says nothing about 0.2 to 1, yet its curvature
+    goes on there: stretching the unexplored range to tens of length-scales (the explorers never get
+    there) or compressing it to a point (the model claims it knows it). Beyond the data this keeps
+    the average sensitivity the data showed instead. Continuous, monotone, differentiable except at
+    ``low`` and ``high``; on an input whose data do not vary (``high - low < 1e-9``) the slope is 1.
+    """
+    inside = u.clamp(low, high)
+    w_low, w_high = warp(low, log_a, log_b), warp(high, log_a, log_b)
+    span = high - low
+    slope = torch.where(span > 1e-9, (w_high - w_low) / span.clamp(min=1e-9), torch.ones_like(span))
+    return warp(inside, log_a, log_b) + slope * (u - inside)
 
 
 def profiled_log_likelihood(

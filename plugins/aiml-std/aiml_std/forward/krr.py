@@ -49,7 +49,7 @@ from aiml_std.forward.calibration import (
     noise_aware_beta,
 )
 from aiml_std.forward.factor import Group
-from aiml_std.forward.hyperfit import Hyperparameters, warp
+from aiml_std.forward.hyperfit import Hyperparameters, warp, warp_with_linear_tails
 from aiml_std.forward.kernels import gaussian_kernel, kernel_query, row_quadratic_form
 from aiml_std.forward.krr_config import KrrConfig, fit_settings_of, initial_kernel
 from aiml_std.forward.query import as_data, as_point, as_query, prior_query, query_groups, state_data
@@ -92,6 +92,9 @@ class KernelRidgeForward:
         self._low = torch.as_tensor(limits.low_array, dtype=_DTYPE, device=self._device)
         self._width = torch.as_tensor(self._u_width, dtype=_DTYPE, device=self._device)
         self._warp: tuple[torch.Tensor, torch.Tensor] | None = None  # (log a, log b) of the input warping
+        # with warp_extrapolation = "linear": the data's range per input ([0, 1] units) at the refit
+        self._warp_range: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._linear_tails = config.warp_extrapolation == "linear"
         ls, sigma, mean = initial_kernel(config, settings, self._u_width, self._box_centre, m, d)
         self._pinned_mean = config.mean_prior is not None
         # distances are translation invariant: centring u on the limits' centre halves ||u||
@@ -109,6 +112,8 @@ class KernelRidgeForward:
         if self._warp is None:
             return (u - self._centre) / g.length_scale
         unit = (u - self._low) / self._width
+        if self._warp_range is not None:
+            return (warp_with_linear_tails(unit, *self._warp, *self._warp_range) - 0.5) / g.length_scale
         return (warp(unit, *self._warp) - 0.5) / g.length_scale
 
     def kernel_coordinates(self, u: FloatArray) -> FloatArray:
@@ -216,6 +221,11 @@ class KernelRidgeForward:
         X = self._X[:n].cpu().numpy()
         return unit, X
 
+    def _data_range(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per input, the smallest and largest command of the data, in ``[0, 1]`` units ``((m,), (m,))``."""
+        unit = (self._U[: self._n] - self._low) / self._width
+        return unit.min(dim=0).values.clamp(0.0, 1.0), unit.max(dim=0).values.clamp(0.0, 1.0)
+
     def _install(self, fit: Hyperparameters) -> None:
         """Install a fit's kernel (and, unless pinned, its mean prior) and rebuild the factors."""
         mean = self._mean_np if self._pinned_mean else fit.mean
@@ -225,8 +235,11 @@ class KernelRidgeForward:
                 torch.as_tensor(np.log(fit.warp_b), dtype=_DTYPE, device=self._device),
             )
             length_scale = fit.length_scale  # in warped units ([0, 1] per input)
+            # the range of the data the fit was made on: the first n rows, so a replay finds the same
+            self._warp_range = self._data_range() if self._linear_tails else None
         else:
             self._warp = None
+            self._warp_range = None
             length_scale = fit.length_scale * self._u_width  # fitted on commands scaled to [0, 1]
         self._set_kernel(np.tile(length_scale, (self._d, 1)), np.full(self._d, fit.sigma), mean)
         self._rebuild()
@@ -247,6 +260,7 @@ class KernelRidgeForward:
         U, X = as_data(commands, outcomes, self._m, self._d, self._device)
         self._autofit.restart(stored_fits)
         self._warp = None
+        self._warp_range = None
         self._set_kernel(*self._initial_kernel)
         self._reset(_INITIAL_CAPACITY)
         try:

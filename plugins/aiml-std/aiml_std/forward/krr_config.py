@@ -97,6 +97,13 @@ class KrrConfig(BaseModel):
         "of each input (scaled to [0, 1]) and use the kernel on w(u): for responses that are steep for small "
         "commands and saturate for large ones (muscle activation); the fit keeps a = b = 1 where none is needed",
     )
+    warp_extrapolation: Literal["curved", "linear"] = Field(
+        "curved",
+        description="with input_warping: how the warping continues beyond the range of the data it was fitted "
+        "on (per input, at each refit): 'curved' = the Kumaraswamy curve to the limits; 'linear' = the chord "
+        "slope of the warping over the data's range, so unexplored commands are as far, per unit of u, as the "
+        "data's average sensitivity says (docs/learned-settings.md, section 1)",
+    )
     calibration: Literal["loo", "noise-aware"] = Field(
         "loo",
         description=(
