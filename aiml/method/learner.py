@@ -31,7 +31,7 @@ from aiml.method.estimate import (
     error_estimate,
     reachable_mask,
 )
-from aiml.method.objective import InverseObjective, direct_term, training_points
+from aiml.method.objective import DirectTerm, InverseObjective, direct_term, training_points
 from aiml.method.target_space import ScaledParameterInverse, TargetSpace, parameter_scale, target_box
 from aiml.protocols import (
     CalibratesBound,
@@ -449,19 +449,7 @@ class ActiveLearner:
             points = self.parameter_training_points(self.training_mask(reachable))
         inverse = self.plugins.inverse
         ground = inverse.ground_command if self.k and isinstance(inverse, HasTaskParameters) else None
-        data_rows = self.data_rows()
-        direct = direct_term(
-            self.plugins.forward,
-            inverse,
-            data_rows,
-            np.asarray(self.data_u).reshape(-1, self.m),
-            len(points) - len(data_rows),  # the data rows come last (training_points, parameter_training_points)
-            len(points),
-            self.method.c,
-            self.method.direct_weight,
-            self.d,
-            self.device,
-        )
+        direct = self._direct_term(len(points)) if self.method.direct_weight > 0 else None
         self.last_direct_rows = 0 if direct is None else len(direct.rows)
         objective = InverseObjective(
             self.plugins.forward,
@@ -474,6 +462,22 @@ class ActiveLearner:
             direct,
         )
         return float(inverse.train(objective, as_tensor(points, self.device), self.method.epochs))
+
+    def _direct_term(self, n_points: int) -> DirectTerm | None:
+        """This round's direct-inverse term (``method.direct_weight``) over the data rows of the training points."""
+        data_rows = self.data_rows()
+        return direct_term(
+            self.plugins.forward,
+            self.plugins.inverse,
+            data_rows,
+            np.asarray(self.data_u).reshape(-1, self.m),
+            n_points - len(data_rows),  # the data rows come last (training_points, parameter_training_points)
+            n_points,
+            self.method.c,
+            self.method.direct_weight,
+            self.d,
+            self.device,
+        )
 
     def parameter_training_points(self, mask: np.ndarray) -> np.ndarray:
         """The training set of a parameter-dependent inverse: ``(X~_c ∪ D_X) x P~`` and the data ``(x_i, p_i)``.
