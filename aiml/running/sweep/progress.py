@@ -45,7 +45,9 @@ class SweepProgress:
 
         self.console = console
         self.quiet = quiet
-        self.live = not quiet and bool(getattr(console, "is_terminal", False))  # draw the bars
+        terminal = bool(getattr(console, "is_terminal", False))
+        self.live = not quiet and terminal  # draw the bars
+        self.plain = not quiet and not terminal  # whole lines instead of bars
         self.progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -77,7 +79,7 @@ class SweepProgress:
 
     def __exit__(self, *exc: object) -> None:
         self.progress.stop()
-        if not self.live and not self.quiet:
+        if self.plain:
             done, total = sum(self.done.values()), sum(self.budgets.values())
             self.console.print(f"total: {done}/{total} points, {self._total_state()}", highlight=False, soft_wrap=True)
 
@@ -93,7 +95,7 @@ class SweepProgress:
             return
         n = int(event.get("n", 0)) or self.done[name]
         state = str(event.get("state", ""))
-        if not self.live and not self.quiet and name not in self.started and state in ("starting", "resuming"):
+        if self.plain and name not in self.started and state in ("starting", "resuming"):
             self.console.print(f"{name}: {state} at {n}/{self.budgets[name]} points", highlight=False, soft_wrap=True)
         self.started.add(name)
         self._set(name, n, state)
