@@ -22,7 +22,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from aiml.capabilities import control_inverse
 from aiml.errors import UsageError
+from aiml.method.control import RefinedControl
 from aiml.method.estimate import (
     ErrorBound,
     GridExplorationContext,
@@ -40,6 +42,7 @@ from aiml.protocols import (
     EstimatesReachableSet,
     HasState,
     HasTaskParameters,
+    InverseModel,
 )
 from aiml.store.schema import Phase
 from aiml.types import Box, Outcome
@@ -224,6 +227,27 @@ class ActiveLearner:
     def bound(self) -> ErrorBound:
         """The bound term of the estimate (5.71): ``beta`` and the floor."""
         return ErrorBound(self.beta, self.floor)
+
+    def controller(self) -> InverseModel:
+        """The inverse model to control with (evaluation, maps, experiments): the plugin's control inverse
+        (:class:`aiml.capabilities.HasControlInverse`), refined in the forward model by ``method.control_steps``
+        Gauss-Newton steps from it and from the ``method.control_branches`` nearest data commands
+        (:class:`aiml.method.control.RefinedControl`); the control inverse itself when both are 0 or the inverse
+        has task parameters (a refinement on ``||phi(u) - x||`` would not keep ``p``)."""
+        inverse = control_inverse(self.plugins.inverse)
+        steps, branches = self.method.control_steps, self.method.control_branches
+        if (steps == 0 and branches == 0) or self.k:
+            return inverse
+        return RefinedControl(
+            inverse,
+            self.plugins.forward,
+            self.bound,
+            self.plugins.problem.limits,
+            steps,
+            branches,
+            np.asarray(self.data_u, dtype=np.float64).reshape(-1, self.m),
+            np.asarray(self.data_x, dtype=np.float64).reshape(-1, self.d),
+        )
 
     # ------------------------------------------------------------------ ask
     def exploration_context(

@@ -191,6 +191,24 @@ class MethodConfig(StrictModel):
         "EstimatesReachableSet, e.g. gp-classifier's X_g); X~_c is still computed and recorded",
     )
     skip_unsettled: bool = Field(True, description="keep unsettled outcomes out of the forward model's data")
+    control_steps: int = Field(
+        3,
+        ge=0,
+        le=50,
+        description="Gauss-Newton steps (count) that refine pi(x) in the forward model before a command is applied "
+        "for control (evaluation, maps, experiments; not in the thesis): per target the iterate with the smallest "
+        "estimate (5.71) is applied, pi(x) included, so the estimate never grows; 0 = pi alone (the thesis); "
+        "exploration always applies pi (aiml.method.control)",
+        json_schema_extra=older_runs(0),
+    )
+    control_branches: int = Field(
+        4,
+        ge=0,
+        le=64,
+        description="data commands (count) whose outcomes lie nearest the target, refined like pi(x) and competing "
+        "with it for control (another branch of a redundant plant's commands); 0 = pi's branch alone",
+        json_schema_extra=older_runs(0),
+    )
     direct_weight: FiniteFloat = Field(
         0.0,
         ge=0,

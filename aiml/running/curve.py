@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from aiml.analysis.evaluate import load_targets, reach, summarise, task_parameters
-from aiml.capabilities import control_inverse
 from aiml.running.loop import PointReport
 
 #: The per-point statistics of a learning curve, in the order ``read_curve`` returns them.
@@ -40,7 +39,7 @@ def evaluate_session(
     the summary then records ``parameters``.
     """
     learner, plugins = session.learner, session.plugins
-    inverse = control_inverse(plugins.inverse)
+    inverse = learner.controller()
     parameters = task_parameters(inverse, cocontraction)
     result = reach(
         plugins.plant,

@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 
 from aiml.analysis.experiments import ExperimentResult
-from aiml.capabilities import control_inverse
 from aiml.errors import UsageError
 from aiml.method.estimate import error_estimate
 from aiml.protocols import RecordsTrajectories
@@ -49,7 +48,7 @@ def _pi(session: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Commands ``pi(x)`` ``(K, m)`` and the estimates ``eps_beta(x)`` ``(K,)``."""
     est = error_estimate(
         np.atleast_2d(x),
-        control_inverse(session.plugins.inverse),
+        session.learner.controller(),
         session.plugins.forward,
         session.learner.bound,
         session.resolved.config.run.device,

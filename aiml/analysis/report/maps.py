@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from aiml.capabilities import control_inverse
 from aiml.errors import UsageError
 from aiml.method.estimate import error_estimate
 from aiml.protocols import KnowsTrueReachableSet
@@ -61,7 +60,7 @@ def state_maps(session: Any, k: int = 120) -> StateMaps:
     learner = session.learner
     est = error_estimate(
         grid,
-        control_inverse(session.plugins.inverse),
+        learner.controller(),
         session.plugins.forward,
         learner.bound,
         session.resolved.config.run.device,
