@@ -35,6 +35,24 @@ def evaluate(
             "commands pi(x, p) + p; default its lowest level, 0; stored as <targets>-p<P>@<n>"
         ),
     ] = None,
+    control_steps: Annotated[
+        int | None,
+        typer.Option(
+            min=0,
+            max=50,
+            help="method.control_steps for this evaluation: Gauss-Newton steps refining pi(x) in the forward "
+            "model (0 = pi alone, the thesis); default the run's",
+        ),
+    ] = None,
+    control_branches: Annotated[
+        int | None,
+        typer.Option(
+            min=0,
+            max=64,
+            help="method.control_branches for this evaluation: nearest data commands refined and competing "
+            "with pi(x); default the run's",
+        ),
+    ] = None,
 ) -> None:
     """Reach targets with the learned inverse on the real plant; store and print the errors."""
     from aiml.analysis.evaluate import load_targets
@@ -46,6 +64,13 @@ def evaluate(
     try:
         if session.learner.n_rows == 0:
             raise UsageError(f"{str(path)!r} has no checkpoint yet: nothing learned to evaluate")
+        overrides = {
+            key: value
+            for key, value in (("control_steps", control_steps), ("control_branches", control_branches))
+            if value is not None
+        }
+        if overrides:  # the controller only: what the run learned is unchanged
+            session.learner.method = session.learner.method.model_copy(update=overrides)
         spec = targets if targets is not None else session.resolved.config.run.eval_targets
         name, target_array = load_targets(spec, session.plugins.plant, session.plugins.problem.d)
         summary = evaluate_and_store(session, name, target_array, during_run=False, cocontraction=cocontraction)
@@ -71,6 +96,7 @@ def evaluate(
         table.add_row(f"mean error, {count} targets {side} X~_c", "-" if value is None else f"{value * scale:.3f}")
     table.add_row("bound holds", f"{100 * summary['bound_holds_fraction']:.1f} %")
     table.add_row("settled", f"{100 * summary['settled_fraction']:.1f} %")
+    table.add_row("controller", controller_text(summary))
     from rich.console import Console
 
     console = Console()
@@ -92,6 +118,14 @@ def evaluate(
             "the plant may not be as smooth as the kernel assumes (docs/choosing-settings.md)",
             soft_wrap=True,
         )
+
+
+def controller_text(summary: dict[str, object]) -> str:
+    """How the evaluation chose its commands (``method.control_steps``, ``method.control_branches``)."""
+    steps, branches = summary.get("control_steps", 0), summary.get("control_branches", 0)
+    if not steps and not branches:
+        return "pi(x) (the thesis)"
+    return f"pi(x) + {branches} data commands, {steps} Gauss-Newton steps"
 
 
 # ---------------------------------------------------------------------- report

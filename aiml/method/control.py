@@ -96,7 +96,7 @@ class RefinedControl:
     def _estimate(self, u: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """(5.71) at command ``u`` for target ``x``: ``||phi(u) - x|| + ||beta s(u) + f||`` ``(N,)``."""
         phi, s = self.forward.predict_with_error_scale(u)
-        residual = torch.linalg.vector_norm(phi - outcome_part(x, phi), dim=-1)
+        residual: torch.Tensor = torch.linalg.vector_norm(phi - outcome_part(x, phi), dim=-1)
         return residual + self.bound.norm(s)
 
     def _keep_better(

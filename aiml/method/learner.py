@@ -234,7 +234,10 @@ class ActiveLearner:
         Gauss-Newton steps from it and from the ``method.control_branches`` nearest data commands
         (:class:`aiml.method.control.RefinedControl`); the control inverse itself when both are 0 or the inverse
         has task parameters (a refinement on ``||phi(u) - x||`` would not keep ``p``)."""
-        inverse = control_inverse(self.plugins.inverse)
+        return self._refined(control_inverse(self.plugins.inverse))
+
+    def _refined(self, inverse: InverseModel) -> InverseModel:
+        """``inverse`` refined as ``method.control_steps`` and ``method.control_branches`` say (or itself)."""
         steps, branches = self.method.control_steps, self.method.control_branches
         if (steps == 0 and branches == 0) or self.k:
             return inverse
@@ -342,7 +345,10 @@ class ActiveLearner:
         if self.k and row_index < self.method.n_noisy:
             row[self.d :] = self.bootstrap_parameters(row_index)
         target = row[: self.d]
-        est = error_estimate(row[None], self.plugins.inverse, self.plugins.forward, self.bound, self.device)
+        inverse = self.plugins.inverse
+        if self.method.control_in_exploration and row_index >= self.method.n_noisy:
+            inverse = self._refined(inverse)  # the trained net's command, refined as for control
+        est = error_estimate(row[None], inverse, self.plugins.forward, self.bound, self.device)
         u = est.u[0]
         phase = PHASE_EXPLORE
         if row_index < self.method.n_noisy:

@@ -209,6 +209,11 @@ class MethodConfig(StrictModel):
         "with it for control (another branch of a redundant plant's commands); 0 = pi's branch alone",
         json_schema_extra=older_runs(0),
     )
+    control_in_exploration: bool = Field(
+        False,
+        description="exploration applies the refined command (control_steps, control_branches) for each target "
+        "of the explorer instead of pi's (the bootstrap keeps pi + noise); off = the thesis's pi(x*)",
+    )
     direct_weight: FiniteFloat = Field(
         0.0,
         ge=0,

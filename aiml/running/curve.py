@@ -61,6 +61,8 @@ def evaluate_session(
             "beta": [float(b) for b in learner.beta],
             "bound_floor": [float(f) for f in learner.floor],
             "bound_coverage_target": float(session.resolved.config.method.bound_coverage),
+            "control_steps": int(learner.method.control_steps),
+            "control_branches": int(learner.method.control_branches),
         }
     )
     from aiml.protocols import ReportsDiagnostics

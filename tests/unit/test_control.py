@@ -130,3 +130,18 @@ def test_older_runs_control_with_pi_alone():
     resolved = MethodConfig(**with_older_runs_values(MethodConfig, {"beta": 1.0}))
     assert (resolved.control_steps, resolved.control_branches) == (0, 0)
     assert (MethodConfig().control_steps, MethodConfig().control_branches) == (3, 4)
+
+
+@pytest.mark.parametrize("refine", [False, True])
+def test_exploration_applies_the_refined_command_only_when_asked(refine):
+    learner, plant = _learner(control_steps=3, control_branches=2, control_in_exploration=refine)
+    while learner.n_rows < 6:  # past the bootstrap (n_noisy = 2)
+        proposal = learner.propose()
+        learner.tell(proposal.u, proposal.target, plant.apply(proposal.u))
+    proposal = learner.propose()
+    inverse = learner.plugins.inverse
+    refined = learner._refined(inverse).predict(as_tensor(proposal.target[None])).numpy()[0]
+    with torch.no_grad():
+        plain = inverse.predict(as_tensor(proposal.target[None])).numpy()[0]
+    assert not np.allclose(refined, plain)  # the refinement changes the command here ...
+    np.testing.assert_array_equal(proposal.u, refined if refine else plain)  # ... and is applied only when asked
