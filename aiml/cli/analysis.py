@@ -125,7 +125,7 @@ def controller_text(summary: dict[str, object]) -> str:
     steps, branches = summary.get("control_steps", 0), summary.get("control_branches", 0)
     if not steps and not branches:
         return "pi(x) (the thesis)"
-    return f"pi(x) + {branches} data commands, {steps} Gauss-Newton steps"
+    return f"refined ({steps} steps, {branches} branches)"
 
 
 # ---------------------------------------------------------------------- report

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 import torch
@@ -63,6 +63,7 @@ class RefinedControl:
     branches: int = 0
     data_u: np.ndarray | None = None  # (n, m): the commands of the data (for ``branches``)
     data_x: np.ndarray | None = None  # (n, d): their outcomes
+    select: Literal["estimate", "residual"] = "estimate"  # what picks the iterate: (5.71), or its first term alone
 
     Config: ClassVar[type] = type(None)
 
@@ -94,7 +95,12 @@ class RefinedControl:
         return [as_tensor(self.data_u[nearest[:, rank]], x.device) for rank in range(k)]
 
     def _estimate(self, u: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """(5.71) at command ``u`` for target ``x``: ``||phi(u) - x|| + ||beta s(u) + f||`` ``(N,)``."""
+        """(5.71) at command ``u`` for target ``x``: ``||phi(u) - x|| + ||beta s(u) + f||`` ``(N,)``; with
+        ``select = "residual"`` only ``||phi(u) - x||`` (no error scale: the cheap choice an explorer's map uses)."""
+        if self.select == "residual":
+            phi = self.forward.predict(u)
+            miss: torch.Tensor = torch.linalg.vector_norm(phi - outcome_part(x, phi), dim=-1)
+            return miss
         phi, s = self.forward.predict_with_error_scale(u)
         residual: torch.Tensor = torch.linalg.vector_norm(phi - outcome_part(x, phi), dim=-1)
         return residual + self.bound.norm(s)

@@ -218,6 +218,9 @@ class GridExplorationContext:
         unsettled_u: the commands ``(k, m)`` whose outcome did not settle (kept out of the data
             by ``method.skip_unsettled``), oldest first: where not to propose commands again.
         n_parameters: task-parameter coordinates at the end of each row (thesis 5.6); 0: rows are ``x``.
+        controller: what commands the estimates are of (``method.control_in_exploration``: ``pi`` refined in the
+            forward model, :class:`aiml.method.control.RefinedControl`); ``None`` = ``inverse``, the thesis.
+            ``inverse`` stays the trained network (explorers that step from ``pi(x_i)`` use it).
         pending_x: targets ``(q', d)`` chosen earlier in the same batch (``run.batch``), not measured yet:
             :meth:`distance_to_data` counts them as data (the fill distance of a batch), the trust
             region does not; they are also the newest rows of ``past_targets``. Empty without batches.
@@ -243,6 +246,7 @@ class GridExplorationContext:
     floor: np.ndarray | None = None
     n_parameters: int = 0
     pending_x: np.ndarray | None = None
+    controller: InverseModel | None = None
     model_cache: dict[str, Any] = field(default_factory=dict, repr=False)  # what depends on the models only
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -252,8 +256,13 @@ class GridExplorationContext:
         """``beta`` and ``floor`` as the :class:`ErrorBound` of the estimate."""
         return ErrorBound.of(self.beta, self.grid.shape[1] - self.n_parameters, self.floor)
 
+    @property
+    def commanding(self) -> InverseModel:
+        """The inverse whose commands the estimates are of: ``controller`` if set, else ``inverse``."""
+        return self.inverse if self.controller is None else self.controller
+
     def estimate(self, points: np.ndarray) -> ErrorEstimate:
-        return error_estimate(points, self.inverse, self.forward, self.bound, self.device)
+        return error_estimate(points, self.commanding, self.forward, self.bound, self.device)
 
     def filled_points(self) -> np.ndarray:
         """``D_X`` and the batch's pending targets ``(n + q', d)``: the points the fill distance counts."""
@@ -297,7 +306,7 @@ class GridExplorationContext:
         """
         if "reachable" not in self.model_cache:
             self.model_cache["reachable"] = reachable_mask(
-                self.grid, self.inverse, self.forward, self.bound, self.c, self.device, self.grid_residual()
+                self.grid, self.commanding, self.forward, self.bound, self.c, self.device, self.grid_residual()
             )
         reachable: np.ndarray = self.model_cache["reachable"]
         return reachable
@@ -319,7 +328,7 @@ class GridExplorationContext:
 
     def grid_residual(self) -> np.ndarray:
         if "residual" not in self.model_cache:
-            self.model_cache["residual"] = residual(self.grid, self.inverse, self.forward, self.device)
+            self.model_cache["residual"] = residual(self.grid, self.commanding, self.forward, self.device)
         res: np.ndarray = self.model_cache["residual"]
         return res
 

@@ -236,21 +236,34 @@ class ActiveLearner:
         has task parameters (a refinement on ``||phi(u) - x||`` would not keep ``p``)."""
         return self._refined(control_inverse(self.plugins.inverse))
 
-    def _refined(self, inverse: InverseModel) -> InverseModel:
-        """``inverse`` refined as ``method.control_steps`` and ``method.control_branches`` say (or itself)."""
+    def _refined(self, inverse: InverseModel, exploring: bool = False) -> InverseModel:
+        """``inverse`` refined as ``method.control_steps`` and ``method.control_branches`` say (or itself).
+
+        ``exploring``: the explorers' controller (``method.control_in_exploration``): the exploration bound
+        (``beta_explore``), ``method.exploration_control_steps`` and ``_branches``, and the iterate chosen by its
+        residual alone, so that a map of the exploration grid needs no error scale per candidate (the estimate
+        of the chosen command still has its bound).
+        """
         steps, branches = self.method.control_steps, self.method.control_branches
+        if exploring:
+            steps, branches = self.method.exploration_control_steps, self.method.exploration_control_branches
         if (steps == 0 and branches == 0) or self.k:
             return inverse
         return RefinedControl(
             inverse,
             self.plugins.forward,
-            self.bound,
+            ErrorBound(self.beta_explore, self.floor_explore) if exploring else self.bound,
             self.plugins.problem.limits,
             steps,
             branches,
             np.asarray(self.data_u, dtype=np.float64).reshape(-1, self.m),
             np.asarray(self.data_x, dtype=np.float64).reshape(-1, self.d),
+            select="residual" if exploring else "estimate",
         )
+
+    def _refines_exploration(self) -> bool:
+        """Whether exploration estimates and applies refined commands (``method.control_in_exploration``)."""
+        return self.method.control_in_exploration and not self.k
 
     # ------------------------------------------------------------------ ask
     def exploration_context(
@@ -296,6 +309,7 @@ class ActiveLearner:
             unsettled_u=np.asarray(self.unsettled_u).reshape(-1, self.m),
             n_parameters=self.k,
             pending_x=pending_rows,
+            controller=self._refined(self.plugins.inverse, exploring=True) if self._refines_exploration() else None,
             model_cache={} if model_cache is None else model_cache,
         )
 
@@ -346,8 +360,8 @@ class ActiveLearner:
             row[self.d :] = self.bootstrap_parameters(row_index)
         target = row[: self.d]
         inverse = self.plugins.inverse
-        if self.method.control_in_exploration and row_index >= self.method.n_noisy:
-            inverse = self._refined(inverse)  # the trained net's command, refined as for control
+        if self._refines_exploration() and row_index >= self.method.n_noisy:
+            inverse = self._refined(inverse, exploring=True)  # the command whose estimate the explorer saw
         est = error_estimate(row[None], inverse, self.plugins.forward, self.bound, self.device)
         u = est.u[0]
         phase = PHASE_EXPLORE

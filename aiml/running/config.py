@@ -211,8 +211,24 @@ class MethodConfig(StrictModel):
     )
     control_in_exploration: bool = Field(
         False,
-        description="exploration applies the refined command (control_steps, control_branches) for each target "
-        "of the explorer instead of pi's (the bootstrap keeps pi + noise); off = the thesis's pi(x*)",
+        description="exploration refines too (control_steps, control_branches, the iterate chosen by its residual "
+        "in the forward model): the explorers' estimates (X~_c on the exploration grid, the fill-distance bound "
+        "5.83) are of the refined commands, and the refined command is applied for each target (the bootstrap "
+        "keeps pi + noise; the inverse is still trained on pi's own X~_c); off = the thesis's pi(x*)",
+    )
+    exploration_control_steps: int = Field(
+        1,
+        ge=0,
+        le=50,
+        description="with control_in_exploration: the Gauss-Newton steps of the explorers' refinement (count); "
+        "fewer than control_steps because the whole exploration grid is refined after every point",
+    )
+    exploration_control_branches: int = Field(
+        1,
+        ge=0,
+        le=64,
+        description="with control_in_exploration: the nearest data commands the explorers' refinement starts from "
+        "besides pi(x) (count)",
     )
     direct_weight: FiniteFloat = Field(
         0.0,

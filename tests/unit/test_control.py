@@ -134,14 +134,35 @@ def test_older_runs_control_with_pi_alone():
 
 @pytest.mark.parametrize("refine", [False, True])
 def test_exploration_applies_the_refined_command_only_when_asked(refine):
-    learner, plant = _learner(control_steps=3, control_branches=2, control_in_exploration=refine)
+    learner, plant = _learner(
+        exploration_control_steps=2, exploration_control_branches=2, control_in_exploration=refine
+    )
     while learner.n_rows < 6:  # past the bootstrap (n_noisy = 2)
         proposal = learner.propose()
         learner.tell(proposal.u, proposal.target, plant.apply(proposal.u))
     proposal = learner.propose()
     inverse = learner.plugins.inverse
-    refined = learner._refined(inverse).predict(as_tensor(proposal.target[None])).numpy()[0]
+    refined = learner._refined(inverse, exploring=True).predict(as_tensor(proposal.target[None])).numpy()[0]
     with torch.no_grad():
         plain = inverse.predict(as_tensor(proposal.target[None])).numpy()[0]
     assert not np.allclose(refined, plain)  # the refinement changes the command here ...
     np.testing.assert_array_equal(proposal.u, refined if refine else plain)  # ... and is applied only when asked
+
+
+def test_the_explorers_see_estimates_of_the_refined_commands_and_pi_as_the_inverse():
+    learner, plant = _learner(control_in_exploration=True)
+    while learner.n_rows < 6:
+        proposal = learner.propose()
+        learner.tell(proposal.u, proposal.target, plant.apply(proposal.u))
+    ctx = learner.exploration_context()
+    assert ctx.inverse is learner.plugins.inverse  # explorers stepping from pi(x_i) still get the network
+    assert isinstance(ctx.controller, RefinedControl) and ctx.controller.select == "residual"
+    points = ctx.grid[:50]
+    refined = error_estimate(points, ctx.controller, ctx.forward, ctx.bound)
+    plain = error_estimate(points, ctx.inverse, ctx.forward, ctx.bound)
+    np.testing.assert_array_equal(ctx.estimate(points).u, refined.u)
+    np.testing.assert_array_equal(ctx.grid_residual()[:50], refined.residual)
+    assert np.all(refined.residual <= plain.residual + 1e-15) and np.any(refined.residual < plain.residual)
+    assert learner.exploration_context().controller is not None
+    off, _ = _learner()
+    assert off.exploration_context().controller is None
