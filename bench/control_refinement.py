@@ -44,8 +44,8 @@ def measure(path: Path, at: int, steps: int, branches: int, targets: str | None,
             "targets": name,
             **{k: float(summary[k]) for k in ("mean_error", "median_error", "max_error", "bound_holds_fraction")},
         }
-        maps = state_maps(session, grid)
-        if maps.true_set is not None and maps.true_set.any():
+        maps = state_maps(session, grid) if grid > 0 else None
+        if maps is not None and maps.true_set is not None and maps.true_set.any():
             inside = maps.eps < maps.c
             record["coverage"] = float(inside[maps.true_set].mean())
             record["outside_true_set_in_xc"] = float(inside[~maps.true_set].mean())
@@ -59,7 +59,7 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", help="RUN.h5@N: a run file and one of its checkpoints")
     parser.add_argument("--variants", nargs="+", default=["0:0", "3:0", "3:4"], help="STEPS:BRANCHES")
     parser.add_argument("--targets", default=None, help="target set (default: the run's run.eval_targets)")
-    parser.add_argument("--grid", type=int, default=120, help="coverage map points per axis")
+    parser.add_argument("--grid", type=int, default=120, help="coverage map points per axis (0: no coverage)")
     parser.add_argument("--out", type=Path, required=True, help="JSON file (appended to when it exists)")
     args = parser.parse_args()
     import torch

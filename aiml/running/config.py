@@ -192,7 +192,7 @@ class MethodConfig(StrictModel):
     )
     skip_unsettled: bool = Field(True, description="keep unsettled outcomes out of the forward model's data")
     control_steps: int = Field(
-        3,
+        1,
         ge=0,
         le=50,
         description="Gauss-Newton steps (count) that refine pi(x) in the forward model before a command is applied "

@@ -129,7 +129,7 @@ def test_older_runs_control_with_pi_alone():
 
     resolved = MethodConfig(**with_older_runs_values(MethodConfig, {"beta": 1.0}))
     assert (resolved.control_steps, resolved.control_branches) == (0, 0)
-    assert (MethodConfig().control_steps, MethodConfig().control_branches) == (3, 4)
+    assert (MethodConfig().control_steps, MethodConfig().control_branches) == (1, 4)
 
 
 @pytest.mark.parametrize("refine", [False, True])
