@@ -2,7 +2,8 @@
 
 At checkpoint N of a run, takes the targets of the evaluation ``TARGETS@N`` whose error estimate is at
 least ``c`` (outside ``X~_c``) and, for each, searches a command that reaches it **on the run's plant**
-(Powell's method inside the limits, from ``pi(x*)`` and from the data command whose outcome lies nearest;
+(Powell's method inside the limits, from the evaluation's own command (``pi(x*)``, refined as the run's
+controller does, docs/learned-settings.md section 8) and from the data command whose outcome lies nearest;
 a command that does not settle counts 1 plant unit worse). Reported per target: the run's error there,
 the nearest data outcome, how close the search came, the command, which inputs sit at a limit (``0`` /
 ``1`` per input, ``.`` otherwise), the forward model's error scale ``s(u*)`` there and the distance of
@@ -74,17 +75,16 @@ def missing_targets(path: Path, at: int, targets: str, maxfev: int) -> dict[str,
     session = reopen(path, writable=False, at=at)
     try:
         ctx = session.learner.exploration_context([], {})
-        plant, forward, inverse = session.plugins.plant, session.plugins.forward, session.plugins.inverse
+        plant, forward = session.plugins.plant, session.plugins.forward
         data_x, data_u = np.asarray(ctx.data_x), np.asarray(ctx.data_u)
         limits = ctx.limits
         outside = np.flatnonzero(np.asarray(record["estimate"]) >= ctx.c)
         rows = []
         for i in outside:
             target = np.asarray(record["targets"][i], dtype=np.float64)
-            with torch.no_grad():
-                from_inverse = inverse.predict(as_tensor(target[None], ctx.device)).cpu().numpy()[0]
+            evaluated = np.asarray(record["u"][i], dtype=np.float64)  # the command whose miss is the run's error
             nearest = int(np.argmin(np.linalg.norm(data_x - target, axis=1)))
-            best = search_command(plant, target, [from_inverse, data_u[nearest]], limits, maxfev)
+            best = search_command(plant, target, [evaluated, data_u[nearest]], limits, maxfev)
             u = np.clip(best.x, limits.low_array, limits.high_array)
             with torch.no_grad():
                 _, scale = forward.predict_with_error_scale(as_tensor(u[None], ctx.device))

@@ -35,6 +35,6 @@ def test_every_target_outside_xc_gets_a_command_at_least_as_good_as_pi(tmp_path,
     error = np.array([row["error_mm"] for row in result["rows"]])
     reached = np.array([row["reached_mm"] for row in result["rows"]])
     np.testing.assert_allclose(error, np.round(1e3 * np.asarray(record["error"])[outside], 1))
-    assert np.all(reached <= error + 0.1)  # the search starts at pi(x*), whose miss is the run's error
+    assert np.all(reached <= error + 0.1)  # the search starts at the evaluated command, whose miss is the error
     assert np.median(reached) < 0.5 * np.median(error)  # and planar-arm's targets are reachable
     assert all(len(row["length_scales_from_data"]) == 2 for row in result["rows"])
