@@ -268,7 +268,10 @@ class ExplorationContext(Protocol):
         data_u: the commands ``D_U`` ``(n, m)`` that reached ``data_x`` (row for row).
         past_targets: previously chosen targets ``D_XT`` ``(k, d)``, oldest first.
         unsettled_u: commands ``(k, m)`` whose outcome did not settle, oldest first, or ``None``.
-        inverse, forward: the current models (for ``eps_beta``, 5.71).
+        inverse, forward: the current models (for ``eps_beta``, 5.71). ``inverse`` is the trained network
+            ``pi``; with ``method.control_in_exploration`` the estimates (:meth:`estimate`,
+            :meth:`reachable_grid`) are of ``pi(x)`` refined in the forward model, the commands the loop then
+            applies for an explorer's target (docs/learned-settings.md, section 8).
         beta: the RKHS-norm bound used for exploration ``(d,)``.
         c, trust_radius, target_separation, target_memory: the method settings (x units, counts).
         rng: the explorer's generator (seeded: same seed, same run).
@@ -307,7 +310,7 @@ class ExplorationContext(Protocol):
     pending_x: np.ndarray | None
 
     def estimate(self, points: np.ndarray) -> ErrorEstimate:
-        """``eps_beta`` and its parts at ``points`` ``(N, d)`` (5.71)."""
+        """``eps_beta`` and its parts at ``points`` ``(N, d)`` (5.71), of the commands the loop would apply there."""
         ...
 
     def filled_points(self) -> np.ndarray:

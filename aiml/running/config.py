@@ -215,6 +215,7 @@ class MethodConfig(StrictModel):
         "in the forward model): the explorers' estimates (X~_c on the exploration grid, the fill-distance bound "
         "5.83) are of the refined commands, and the refined command is applied for each target (the bootstrap "
         "keeps pi + noise; the inverse is still trained on pi's own X~_c); off = the thesis's pi(x*)",
+        json_schema_extra=older_runs(False),
     )
     exploration_control_steps: int = Field(
         1,
