@@ -4,8 +4,8 @@ The thesis controls with the inverse model alone, ``u = pi(x)``, and bounds its 
 ``eps(x) = ||phi(pi(x)) - x|| + ||beta s(pi(x)) + f||``. The residual ``||phi(pi(x)) - x||`` is the
 inverse's own fitting error: a network trained on (5.81) by a few Adam steps per point never drives
 it to zero, while the forward model near the data is much more accurate than that (on sim-arm at
-600 points the median grid137 error of ``pi`` is 1.6-2.1 mm, the forward model's residual at a
-refined command 0.2-0.35 mm; docs/results.md).
+600 points, 5 seeds, the median grid137 error of ``pi`` is 1.6-3.3 mm, that of commands refined by one
+step 0.16-0.35 mm; docs/results.md).
 
 :class:`RefinedControl` therefore takes ``pi(x)`` as the start of a few projected Gauss-Newton
 (Levenberg-Marquardt) steps on ``||phi(u) - x||`` inside the command limits and, per target,
