@@ -67,7 +67,7 @@ extensions: install
 
 # Regenerate sim-arm's shipped true reachable set (about 12 minutes on 2 cores).
 sim-arm-data: install
-	$(BIN)/python -m aiml_std.plants.sim_arm.reachable_set --samples 6000 --rounds 3
+	$(BIN)/python -m aiml_std.plants.sim_arm.reachable_set --samples 9000 --rounds 3
 	$(BIN)/python bench/sim_arm_figures.py --out docs/figures/sim_arm_reachable.png
 
 # The length-scale study of docs/sim-arm.md (300 points per setting).

@@ -58,6 +58,25 @@ PHASE_U0, PHASE_BOOTSTRAP, PHASE_EXPLORE, PHASE_COMMAND = Phase.U0, Phase.BOOTST
 #: the rule raises to 1 within a few rows where the configured noise moves the outcome less than ``d_X``.
 INITIAL_NOISE_SCALE = 0.25
 
+#: ``method.control_in_exploration = "when-model-predicts"``: how many recent target rows the forward model's
+#: one-step-ahead prediction error and ``pi``'s miss are compared on (medians).
+MODEL_TRUST_WINDOW = 20
+
+
+def model_predicts_better(prediction_errors: Sequence[float], misses: Sequence[float], window: int) -> bool:
+    """Whether, over the last ``window`` rows, the forward model predicted the outcomes better than ``pi`` reached
+    the targets: ``median ||phi_(n-1)(u_n) - x_n|| < median ||x_n - x*_n||`` (False with fewer rows).
+
+    Why (sim-arm, docs/results.md 2026-12-22, later): for the first 100-150 rows the model's predictions of the
+    next outcomes are worse than the inverse's own misses (median 5.5-18.6 against 4.1-11.0 mm), afterwards much
+    better (0.2-4.3 against 1.0-7.0 mm). Commands refined in the model follow its errors while it predicts worse
+    than ``pi`` reaches; exploring with refined commands from row 0 lost a seed for that reason, from row 100
+    it did not. The signal is the plant's and the model's own, not a row count.
+    """
+    if len(prediction_errors) < window or len(misses) < window:
+        return False
+    return bool(np.median(prediction_errors[-window:]) < np.median(misses[-window:]))
+
 
 def antagonistic_noise(
     rng: np.random.Generator, m: int, pairs: Sequence[tuple[int, int]], sigma_common: float, sigma_opposite: float
@@ -133,6 +152,10 @@ class ActiveLearner:
         self.noise_rng = plugins.streams["noise"][0]
         self.noise_scale = INITIAL_NOISE_SCALE if method.adaptive_noise else 1.0  # k of method.adaptive_noise
         self._noisy_rows: set[int] = set()  # adaptive_noise: rows proposed with noise and not yet told
+        self._target_rows: set[int] = set()  # (5.83) rows not yet told ("when-model-predicts")
+        self.prediction_errors: list[float] = []  # one-step-ahead ||phi(u) - x|| of recent target rows
+        self.target_misses: list[float] = []  # and ||x - x*|| of the same rows
+        self.refining_since: int | None = None  # the row from which exploration refines ("when-model-predicts")
         self.data_u: list[np.ndarray] = []
         self.data_x: list[np.ndarray] = []
         self.data_p: list[np.ndarray] = []  # the task parameters of each data row (k = 0: empty rows)
@@ -262,8 +285,22 @@ class ActiveLearner:
         )
 
     def _refines_exploration(self) -> bool:
-        """Whether exploration estimates and applies refined commands (``method.control_in_exploration``)."""
-        return self.method.control_in_exploration and not self.k
+        """Whether exploration estimates and applies refined commands (``method.control_in_exploration``; with
+        ``"when-model-predicts"`` from the row :func:`model_predicts_better` first held)."""
+        mode = self.method.control_in_exploration
+        if mode == "when-model-predicts":
+            return self.refining_since is not None and not self.k
+        return bool(mode) and not self.k
+
+    def _record_prediction(self, u: np.ndarray, x: np.ndarray, target: np.ndarray) -> None:
+        """``"when-model-predicts"``: the forward model's prediction of a settled target row before it joins the
+        data, against ``pi``'s miss; switches exploration to refined commands once the model predicts better."""
+        with torch.no_grad():
+            phi = self.plugins.forward.predict(as_tensor(u[None], self.device)).cpu().numpy()[0]
+        self.prediction_errors = [*self.prediction_errors, float(np.linalg.norm(phi - x))][-MODEL_TRUST_WINDOW:]
+        self.target_misses = [*self.target_misses, float(np.linalg.norm(x - target))][-MODEL_TRUST_WINDOW:]
+        if model_predicts_better(self.prediction_errors, self.target_misses, MODEL_TRUST_WINDOW):
+            self.refining_since = self.n_rows
 
     # ------------------------------------------------------------------ ask
     def exploration_context(
@@ -378,6 +415,8 @@ class ActiveLearner:
             phase = PHASE_BOOTSTRAP
             if self.method.adaptive_noise:
                 self._noisy_rows.add(row_index)
+        elif self.method.control_in_exploration == "when-model-predicts" and self.refining_since is None:
+            self._target_rows.add(row_index)
         return Proposal(u, target, phase, float(est.eps[0]), time.perf_counter() - start, self._parameters(row))
 
     def _adapt_noise(self, x: np.ndarray, target: np.ndarray) -> None:
@@ -459,6 +498,11 @@ class ActiveLearner:
             if outcome.settled:
                 x = np.asarray(outcome.x, dtype=np.float64).reshape(-1)[: self.d]
                 self._adapt_noise(x, np.asarray(target, dtype=np.float64).reshape(-1)[: self.d])
+        if self.n_rows in self._target_rows:  # only with control_in_exploration = "when-model-predicts"
+            self._target_rows.discard(self.n_rows)
+            if outcome.settled and self.data_x and self.refining_since is None:
+                x = np.asarray(outcome.x, dtype=np.float64).reshape(-1)[: self.d]
+                self._record_prediction(np.asarray(u, dtype=np.float64), x, np.asarray(target, dtype=np.float64))
         self.n_rows += 1
         p = self.default_parameters if parameters is None else np.asarray(parameters, dtype=np.float64).reshape(-1)
         if self.k and p.size != self.k:
@@ -573,6 +617,9 @@ class ActiveLearner:
             "beta_explore": self.beta_explore.tolist(),
             "floor": self.floor.tolist(),
             "noise_scale": self.noise_scale,
+            "prediction_errors": list(self.prediction_errors),
+            "target_misses": list(self.target_misses),
+            "refining_since": -1 if self.refining_since is None else int(self.refining_since),
         }
         return states, extra
 
@@ -590,6 +637,11 @@ class ActiveLearner:
         self.noise_rng.bit_generator.state = extra["rng_noise"]
         self.noise_scale = float(extra.get("noise_scale", 1.0))
         self._noisy_rows = set()
+        self._target_rows = set()
+        self.prediction_errors = [float(v) for v in extra.get("prediction_errors", [])]
+        self.target_misses = [float(v) for v in extra.get("target_misses", [])]
+        since = int(extra.get("refining_since", -1))
+        self.refining_since = None if since < 0 else since
         in_data = rows["in_data"][:n]
         self.data_u = list(rows["u"][:n][in_data])
         self.data_x = list(rows["x"][:n][in_data])

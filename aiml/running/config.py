@@ -209,12 +209,14 @@ class MethodConfig(StrictModel):
         "with it for control (another branch of a redundant plant's commands); 0 = pi's branch alone",
         json_schema_extra=older_runs(0),
     )
-    control_in_exploration: bool = Field(
+    control_in_exploration: bool | Literal["when-model-predicts"] = Field(
         False,
         description="exploration refines too (control_steps, control_branches, the iterate chosen by its residual "
         "in the forward model): the explorers' estimates (X~_c on the exploration grid, the fill-distance bound "
         "5.83) are of the refined commands, and the refined command is applied for each target (the bootstrap "
-        "keeps pi + noise; the inverse is still trained on pi's own X~_c); off = the thesis's pi(x*)",
+        "keeps pi + noise; the inverse is still trained on pi's own X~_c); off = the thesis's pi(x*); "
+        "'when-model-predicts' = from the row on which the forward model has predicted the outcomes of the last "
+        "20 target rows better (median, before each joined the data) than pi reached those targets",
         json_schema_extra=older_runs(False),
     )
     exploration_control_steps: int = Field(

@@ -166,3 +166,57 @@ def test_the_explorers_see_estimates_of_the_refined_commands_and_pi_as_the_inver
     assert learner.exploration_context().controller is not None
     off, _ = _learner()
     assert off.exploration_context().controller is None
+
+
+def test_model_predicts_better_compares_medians_over_the_window():
+    from aiml.method.learner import model_predicts_better
+
+    assert not model_predicts_better([0.001] * 4, [0.01] * 4, window=5)  # too few rows to judge
+    assert model_predicts_better([0.5, 0.001, 0.001, 0.001, 0.001], [0.01] * 5, window=5)  # one outlier: median
+    assert not model_predicts_better([0.02] * 5, [0.01] * 5, window=5)  # the model is the worse guide
+    assert not model_predicts_better([0.001] * 5 + [0.02] * 5, [0.01] * 10, window=5)  # only the last rows count
+
+
+def _run_until(learner, plant, rows):
+    while learner.n_rows < rows:
+        proposal = learner.propose()
+        learner.tell(proposal.u, proposal.target, plant.apply(proposal.u))
+
+
+def test_when_model_predicts_switches_to_refined_commands_after_the_window_and_keeps_it_over_a_restore():
+    from aiml.method.learner import MODEL_TRUST_WINDOW
+
+    learner, plant = _learner(control_in_exploration="when-model-predicts", exploration_control_branches=2)
+    _run_until(learner, plant, 2 + MODEL_TRUST_WINDOW - 1)  # u0, one bootstrap row (n_noisy = 2), then targets
+    assert learner.refining_since is None and learner.exploration_context().controller is None
+    assert len(learner.prediction_errors) == MODEL_TRUST_WINDOW - 1
+    _run_until(learner, plant, 2 + MODEL_TRUST_WINDOW)
+    # the closed-form model predicts exactly, and pi (a squashed linear map) misses: the model is the better guide
+    assert learner.refining_since == 2 + MODEL_TRUST_WINDOW - 1  # the row on which the window filled
+    assert max(learner.prediction_errors) < 1e-9 < min(learner.target_misses)
+    assert isinstance(learner.exploration_context().controller, RefinedControl)
+    proposal = learner.propose()
+    refined = learner._refined(learner.plugins.inverse, exploring=True)
+    np.testing.assert_array_equal(proposal.u, refined.predict(as_tensor(proposal.target[None])).numpy()[0])
+
+    states, extra = learner.state()
+    again, _ = _learner(control_in_exploration="when-model-predicts", exploration_control_branches=2)
+    rows = {
+        "in_data": np.ones(learner.n_rows, dtype=bool),
+        "u": np.asarray(learner.data_u),
+        "x": np.asarray(learner.data_x),
+        "settled": np.ones(learner.n_rows, dtype=bool),
+        "target": np.vstack([np.full((1, 2), np.nan), np.asarray(learner.targets)]),
+    }
+    again.restore(states, extra, rows)
+    assert again.refining_since == learner.refining_since
+    assert again.prediction_errors == learner.prediction_errors
+
+
+def test_when_model_predicts_does_not_switch_while_the_model_is_the_worse_guide(monkeypatch):
+    import aiml.method.learner as learner_module
+
+    learner, plant = _learner(control_in_exploration="when-model-predicts")
+    monkeypatch.setattr(learner_module, "model_predicts_better", lambda *args: False)
+    _run_until(learner, plant, 2 + 2 * learner_module.MODEL_TRUST_WINDOW)
+    assert learner.refining_since is None and learner.exploration_context().controller is None

@@ -38,6 +38,9 @@ HAND_BOX = Box((-0.2, -0.75), (0.75, 0.35))
 JOINT_BOX = Box((-0.65, -0.1), (1.7, 2.8))
 #: The shipped raster of the true reachable set (hand outcome, default parameters).
 DATA_FILE = Path(__file__).resolve().parents[2] / "data" / "sim_arm_reachable.npz"
+#: grid137 of the built-in set, frozen (drawn on the first raster, 2026-12-12; the raster was rebuilt since with
+#: weak commands, which added a fringe above the shoulder): every result in docs/results.md uses these 137 targets.
+GRID137_FILE = DATA_FILE.with_name("sim_arm_grid137.csv")
 #: Geometry of the reaching experiments (m): the thesis's out-of-center square (6.17: start pi(0.4, -0.2),
 #: a 20 cm square), and 4 attractor targets (middle, top, right, bottom) with 6 start positions spread over
 #: the part of the workspace the default exploration covers (thesis 6.28 gives them only as a figure).
@@ -353,11 +356,18 @@ class SimArm:
         return self._reachable().distance(x)
 
     def targets(self, name: str) -> FloatArray:
-        """``grid137``: 137 points of a regular lattice inside the reachable set, 1 cm from its edge (6.4)."""
+        """``grid137``: 137 points of a regular lattice inside the reachable set, 1 cm from its edge (6.4).
+
+        For the built-in set the frozen list :data:`GRID137_FILE` (drawn the same way on the first raster, all
+        inside the current one); for a ``reachable_file`` of your own, drawn on it."""
         if name not in self.target_names:
             raise KeyError(name)
         if self._targets is None:
-            self._targets = self._reachable().grid_targets(137, margin=0.01)
+            raster = self._reachable()
+            if self.config.reachable_file == "builtin":
+                self._targets = np.loadtxt(GRID137_FILE, delimiter=",", comments="#").reshape(-1, 2)
+            else:
+                self._targets = raster.grid_targets(137, margin=0.01)
         return self._targets.copy()
 
     def state_dict(self) -> dict[str, FloatArray]:

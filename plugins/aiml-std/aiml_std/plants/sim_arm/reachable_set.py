@@ -1,16 +1,21 @@
 """Build sim-arm's true reachable set: dense sampling of equilibria over U + boundary refinement.
 
-    python -m aiml_std.plants.sim_arm.reachable_set [--samples 6000] [--rounds 3] [--cell 0.004]
+    python -m aiml_std.plants.sim_arm.reachable_set [--samples 9000] [--rounds 3] [--cell 0.004]
 
 writes ``aiml_std/data/sim_arm_reachable.npz`` (a :class:`ReachableRaster`, a few kB) that the
 plant loads for ``true_reachable``, ``distance_to_reachable`` and ``targets("grid137")``.
 
-Sampling: half the commands uniform in ``[0, 1]^6``, half on faces of the cube (each input
-snapped to 0 or 1 with probability 0.35), because the extremes of the workspace come from
-extreme commands. Refinement: commands whose outcomes landed in boundary cells of the
-current raster are perturbed (normal, sigma 0.05, clipped) and applied again, ``--rounds``
-times. Only settled equilibria count. Every command starts from the rest state, so the
-file depends only on the seed and the model parameters.
+Sampling: a third of the commands uniform in ``[0, 1]^6``, a third on faces of the cube (each
+input snapped to 0 or 1 with probability 0.35), because the extremes of the workspace come from
+extreme commands, and a third weak, uniform in ``[0, WEAK_HIGH]^6``: Hatze's activation saturates
+early (steady state 0.05 -> 0.91 between u = 0.05 and 0.3, docs/sim-arm.md), so commands uniform
+in ``[0, 1]`` almost never have all muscles weak, and the hand positions only weak commands reach
+(above and behind the shoulder, where the arm hangs nearly relaxed) were missing from the first
+raster (2026-12-12): 1-3 % of the outcomes of 1200-point runs lay 1-2.8 cm outside it.
+Refinement: commands whose outcomes landed in boundary cells of the current raster are
+perturbed (normal, sigma 0.05, clipped) and applied again, ``--rounds`` times. Only settled
+equilibria count. Every command starts from the rest state, so the file depends only on the
+seed and the model parameters.
 """
 
 from __future__ import annotations
@@ -25,13 +30,19 @@ import numpy as np
 
 from aiml_std.plants.reachable_raster import ReachableRaster
 
+#: The upper end of the weak commands' range: where Hatze's steady-state activation is already ~0.9.
+WEAK_HIGH = 0.35
+
 
 def sample_commands(rng: np.random.Generator, n: int, face_probability: float = 0.35) -> np.ndarray:
-    """``n`` commands ``(n, 6)``: half uniform, half with inputs snapped to the cube's faces."""
+    """``n`` commands ``(n, 6)``: a third uniform, a third with inputs snapped to the cube's faces, a third weak."""
     u = rng.random((n, 6))
+    third = n // 3
     faces = rng.random((n, 6)) < face_probability
-    faces[: n // 2] = False
+    faces[:third] = False
+    faces[2 * third :] = False
     u[faces] = rng.integers(0, 2, int(faces.sum())).astype(float)
+    u[2 * third :] *= WEAK_HIGH
     return u
 
 
@@ -91,7 +102,7 @@ def main() -> None:
     from aiml_std.plants.sim_arm.plant import DATA_FILE, SimArm
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--samples", type=int, default=6000)
+    parser.add_argument("--samples", type=int, default=9000)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--cell", type=float, default=0.004, help="raster cell size (m)")
     parser.add_argument("--seed", type=int, default=0)
