@@ -67,11 +67,11 @@ def model_predicts_better(prediction_errors: Sequence[float], misses: Sequence[f
     """Whether, over the last ``window`` rows, the forward model predicted the outcomes better than ``pi`` reached
     the targets: ``median ||phi_(n-1)(u_n) - x_n|| < median ||x_n - x*_n||`` (False with fewer rows).
 
-    Why (sim-arm, docs/results.md 2026-12-22, later): for the first 100-150 rows the model's predictions of the
-    next outcomes are worse than the inverse's own misses (median 5.5-18.6 against 4.1-11.0 mm), afterwards much
-    better (0.2-4.3 against 1.0-7.0 mm). Commands refined in the model follow its errors while it predicts worse
-    than ``pi`` reaches; exploring with refined commands from row 0 lost a seed for that reason, from row 100
-    it did not. The signal is the plant's and the model's own, not a row count.
+    Why: a command refined in the forward model lands where the model says, so it beats ``pi(x*)`` exactly when
+    the model's prediction error is smaller than ``pi``'s miss. Exploring with refined commands from row 0 lost a
+    sim-arm seed (it never entered part of X), from row 100 it did not (docs/results.md, 2026-12-22, later); the
+    prediction error on the default runs' target rows fell below the miss at rows 50-100 on one seed and at 150 on
+    another, so the switch is taken from this signal of the plant's and the model's own, not from a row count.
     """
     if len(prediction_errors) < window or len(misses) < window:
         return False
