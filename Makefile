@@ -65,7 +65,7 @@ planar-auto: install
 extensions: install
 	bash bench/extensions.sh
 
-# Regenerate sim-arm's shipped true reachable set (about 12 minutes on 2 cores).
+# Regenerate sim-arm's shipped true reachable set (about 26 minutes on 2 cores).
 sim-arm-data: install
 	$(BIN)/python -m aiml_std.plants.sim_arm.reachable_set --samples 9000 --rounds 3
 	$(BIN)/python bench/sim_arm_figures.py --out docs/figures/sim_arm_reachable.png

@@ -493,16 +493,16 @@ class ActiveLearner:
 
     def _add_row(self, u: np.ndarray, target: np.ndarray, outcome: Outcome, parameters: np.ndarray | None) -> bool:
         """Record one row; a settled outcome (or any, without ``skip_unsettled``) joins the data (True)."""
+        reached = np.asarray(outcome.x, dtype=np.float64).reshape(-1)[: self.d]
+        aimed = np.asarray(target, dtype=np.float64).reshape(-1)[: self.d]
         if self.n_rows in self._noisy_rows:  # only with method.adaptive_noise
             self._noisy_rows.discard(self.n_rows)
             if outcome.settled:
-                x = np.asarray(outcome.x, dtype=np.float64).reshape(-1)[: self.d]
-                self._adapt_noise(x, np.asarray(target, dtype=np.float64).reshape(-1)[: self.d])
+                self._adapt_noise(reached, aimed)
         if self.n_rows in self._target_rows:  # only with control_in_exploration = "when-model-predicts"
             self._target_rows.discard(self.n_rows)
             if outcome.settled and self.data_x and self.refining_since is None:
-                x = np.asarray(outcome.x, dtype=np.float64).reshape(-1)[: self.d]
-                self._record_prediction(np.asarray(u, dtype=np.float64), x, np.asarray(target, dtype=np.float64))
+                self._record_prediction(np.asarray(u, dtype=np.float64), reached, aimed)
         self.n_rows += 1
         p = self.default_parameters if parameters is None else np.asarray(parameters, dtype=np.float64).reshape(-1)
         if self.k and p.size != self.k:
